@@ -24,7 +24,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from plant_models.lti import StateSpace, tf_to_ss
+from plant_models.lti import StateSpace, _validate_polynomial, tf_to_ss
 
 __all__ = [
     "COEFFICIENT_SETS",
@@ -133,22 +133,42 @@ def reflect_unstable_poles(
 
     Each unstable pole ``p`` becomes ``-conj(p)``. This multiplies the transfer
     function by the all-pass factor ``prod (s - p)/(s + conj(p))``, so
-    ``|G(jw)|`` is unchanged at every frequency and ``G(0)`` is unchanged
-    (the constant coefficient of ``den`` is kept exactly: ``|p|`` is preserved).
+    ``|G(jw)|`` is unchanged at every frequency. A complex pair keeps the constant
+    coefficient of ``den`` (``|p|^2`` is preserved); each real pole flips its sign,
+    so after an odd number of real ones the numerator is negated to keep ``G(0)``
+    (the phase at high frequency then moves by 180 degrees instead).
 
     Returns
     -------
     num, den : ndarray
-        ``num`` as given; the new denominator (same leading coefficient).
+        The numerator (negated after an odd number of real reflections) and the new
+        denominator (same leading coefficient), leading zeros stripped.
+
+    Raises
+    ------
+    UnstableModelError
+        A pole on the imaginary axis: mirroring leaves it where it is.
     """
-    n = np.asarray(num, dtype=float)
-    d = np.asarray(den, dtype=float)
+    n = _validate_polynomial(num, "numerator")
+    d = _validate_polynomial(den, "denominator")
     roots = np.roots(d)
-    mirrored = np.where(roots.real > 0.0, -roots.conj(), roots)
+    # np.roots leaves rounding noise on the real part of an undamped pole.
+    on_axis = roots[np.abs(roots.real) <= 1e-9 * np.maximum(np.abs(roots), 1.0)]
+    if on_axis.size:
+        raise UnstableModelError(
+            f"poles {_format_poles(on_axis)} rad/s lie on the imaginary axis; mirroring "
+            "cannot move them (an integrator or an undamped mode is not a stable actuator "
+            "model): correct the model's coefficients"
+        )
+    unstable = roots.real > 0.0
+    mirrored = np.where(unstable, -roots.conj(), roots)
     new = d[0] * np.real(np.poly(mirrored))
+    n_real = int(np.count_nonzero(unstable & (roots.imag == 0.0)))
+    if n_real % 2:
+        n = -n
     # The product of the roots' moduli is preserved, so the constant coefficient
-    # is too; restoring it exactly keeps the DC gain bit-for-bit.
-    new[-1] = d[-1]
+    # is too up to its sign; restoring it exactly keeps the DC gain bit-for-bit.
+    new[-1] = np.copysign(abs(d[-1]), new[-1])
     return n, new
 
 
@@ -169,7 +189,8 @@ def actuator_from_tf(
     is not, a :class:`UnstableModelWarning` names it and its unstable poles, and
 
     - ``fix="reflect"`` mirrors the unstable poles into the left half plane
-      (:func:`reflect_unstable_poles`; ``|G(jw)|`` and the DC gain unchanged);
+      (:func:`reflect_unstable_poles`; ``|G(jw)|`` and the DC gain unchanged;
+      refused for poles on the imaginary axis, which it cannot move);
     - ``fix="coefficient"`` multiplies the ``s^2`` coefficient of a 5th-order
       denominator by 1e3 (the G_zo misprint reading, see :func:`z_actuator`) and
       raises :class:`UnstableModelError` if that does not stabilise it;
@@ -194,11 +215,14 @@ def actuator_from_tf(
     """
     if fix not in _FIXES:
         raise ValueError(f"{name}: fix must be one of {_FIXES}, got {fix!r}")
+    num = _validate_polynomial(num, f"{name}: numerator")
+    den = _validate_polynomial(den, f"{name}: denominator")
     model = tf_to_ss(num, den, name=name, input_unit=input_unit, output_unit=output_unit)
     bad = _unstable(model.poles())
     if not bad.size:
         return model
-    what = f"{name} is unstable (poles {_format_poles(bad)} rad/s in the right half plane)"
+    what = (f"{name} is unstable (poles {_format_poles(bad)} rad/s not in the open left "
+            "half plane)")
     if fix == "none":
         if not allow_unstable:
             raise UnstableModelError(
@@ -209,7 +233,10 @@ def actuator_from_tf(
                       UnstableModelWarning, stacklevel=_stacklevel)
         return model
     if fix == "reflect":
-        new_num, new_den = reflect_unstable_poles(num, den)
+        try:
+            new_num, new_den = reflect_unstable_poles(num, den)
+        except UnstableModelError as exc:
+            raise UnstableModelError(f"{what}; fix='reflect' does not apply: {exc}") from None
         how = "unstable poles mirrored into the left half plane (|G(jw)| and DC gain kept)"
     else:
         new_den = np.array(den, dtype=float)
@@ -229,7 +256,7 @@ def actuator_from_tf(
     if still.size:
         raise UnstableModelError(
             f"{what}; fix={fix!r} ({how}) leaves poles {_format_poles(still)} rad/s "
-            "unstable; use fix='reflect'"
+            "unstable" + ("; use fix='reflect'" if fix == "coefficient" else "")
         )
     warnings.warn(f"{what}; fix={fix!r} applied: {how}", UnstableModelWarning,
                   stacklevel=_stacklevel)

@@ -25,8 +25,14 @@ import numpy as np
 
 from .lti import DiscreteStateSpace
 from .scenarios import PlantScenario
+from .stability import EpsRangeError
 
-__all__ = ["COLUMNS", "UNITS", "AdapterLike", "ReferenceSimulator", "SimulationResult"]
+__all__ = ["COLUMNS", "UNITS", "AdapterLike", "ReferenceSimulator", "SimulationDivergedError",
+           "SimulationResult"]
+
+
+class SimulationDivergedError(ArithmeticError):
+    """A loop signal became non-finite during a reference simulation."""
 
 # Recorded columns, in order (units: s, s, 1, 1, nm, nm, um, um, nm, um, um, nm, V, V, V, nm/um)
 COLUMNS = ("time", "tau", "eps", "eps_hat", "e_z", "L_e", "p_x", "p_y", "p_z", "r_x", "r_y",
@@ -78,8 +84,11 @@ class ReferenceSimulator:
     scans : int
         Consecutive scans (forward, back, ...) before the run ends.
     eps_max : float, optional
-        The largest ``eps`` the adapter can command; if given, the scenario is
-        refused before anything runs when a loop is unstable there.
+        The largest ``eps`` the adapter can command (default: the adapter's own
+        ``params.eps_max`` where it has one); if known, the scenario is refused before
+        anything runs when a loop is unstable there. In any case the run stops with
+        :class:`EpsRangeError` the moment the adapter commands ``eps >= eps_bar``, and
+        with :class:`SimulationDivergedError` if a signal becomes non-finite.
     """
 
     def __init__(self, scenario: PlantScenario, adapter: AdapterLike, *, scans: int = 1,
@@ -89,8 +98,12 @@ class ReferenceSimulator:
         self.scenario = scenario
         self.adapter = adapter
         self.scans = scans
+        if eps_max is None:
+            eps_max = getattr(getattr(adapter, "params", None), "eps_max", None)
         if eps_max is not None:
-            scenario.check(eps_max)
+            self.eps_bar = scenario.check(eps_max).eps_bar
+        else:
+            self.eps_bar = scenario.stability_limit(sampled=True).eps_bar
         h = scenario.h
         self.gx = DiscreteStateSpace(scenario.x_actuator(), h)
         self.gy = DiscreteStateSpace(scenario.y_actuator(), h)
@@ -104,9 +117,17 @@ class ReferenceSimulator:
         """Run until ``tau`` reaches the end of the scans (or ``t_end``).
 
         Rows are kept in blocks of ``block_rows``; with ``on_block`` each full block is
-        handed over instead of kept, so memory stays flat however long the run.
+        handed over instead of kept (the receiver owns it), so memory stays flat however
+        long the run.
         """
+        if not (isinstance(record_every, int) and record_every >= 1):
+            raise ValueError(f"record_every must be an integer >= 1, not {record_every!r}")
+        if not (isinstance(block_rows, int) and block_rows >= 1):
+            raise ValueError(f"block_rows must be an integer >= 1, not {block_rows!r}")
+        if t_end is not None and not (math.isfinite(t_end) and t_end >= 0.0):
+            raise ValueError(f"t_end must be a finite time >= 0 s, not {t_end!r}")
         sc = self.scenario
+        eps_bar = self.eps_bar
         h = sc.h
         adapter = self.adapter
         gx, gy, gz, cx, cy, cz = self.gx, self.gy, self.gz, self.cx, self.cy, self.cz
@@ -136,6 +157,14 @@ class ReferenceSimulator:
             u_x = cx.output()
             u_y = cy.output()
             u_z = cz.output()
+            if eps >= eps_bar:
+                raise EpsRangeError(
+                    f"the adapter commands eps = {eps:.6g} >= eps_bar = {eps_bar:.6g}, the XY "
+                    f"stability limit, at t = {t:.6g} s, tau = {tau:.6g} s")
+            if not math.isfinite(e_z + u_x + u_y + u_z):
+                raise SimulationDivergedError(
+                    f"non-finite loop signal at t = {t:.6g} s, tau = {tau:.6g} s: e_z = {e_z}, "
+                    f"u_x = {u_x}, u_y = {u_y}, u_z = {u_z}")
             if k % record_every == 0:
                 block[row] = (t, tau, eps, getattr(adapter, "eps_hat", eps), e_z,
                               getattr(adapter, "L_e", math.nan), p_x, p_y, p_z, r_x, r_y, f,
@@ -146,7 +175,7 @@ class ReferenceSimulator:
                         on_block(block)
                     else:
                         blocks.append(block)
-                        block = np.empty((block_rows, len(COLUMNS)))
+                    block = np.empty((block_rows, len(COLUMNS)))
                     row = 0
             if tau >= tau_stop:
                 complete = True

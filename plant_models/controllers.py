@@ -157,7 +157,7 @@ class InternalModelController:
         name: str = "XY controller",
     ) -> None:
         self.name = name
-        if not (math.isfinite(gain) and gain > 0.0):
+        if not (isinstance(gain, int | float) and math.isfinite(gain) and gain > 0.0):
             raise ValueError(f"{name}: gain must be a finite positive number, got {gain!r}")
         self.gain = float(gain)
         self.models: tuple[InternalModel, ...] = tuple(models)
@@ -390,7 +390,7 @@ class IntegralController:
     """
 
     def __init__(self, gain: float = 7.14e3, h: float = 1e-4) -> None:
-        if not (math.isfinite(gain) and gain > 0.0):
+        if not (isinstance(gain, int | float) and math.isfinite(gain) and gain > 0.0):
             raise ValueError(f"Z controller: gain must be a finite positive number, "
                              f"got {gain!r}")
         self.gain = float(gain)

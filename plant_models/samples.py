@@ -128,7 +128,7 @@ class SigmoidGrating:
     ``step_height``; features repeat with ``pitch``. ``u`` is the distance to the
     nearest feature centre, and the two neighbouring features are added, so the
     surface is smooth and periodic (the omitted farther features contribute
-    < ``step_height * exp(-(1.5 pitch - w/2)/s)``, 1e-15 nm for the defaults).
+    < ``step_height * exp(-(1.5 pitch - w/2)/s)``, 1e-53 nm for the defaults).
 
     Chosen values and why (the paper gives neither pitch nor edge width; its
     shapes were "tuned such that the generated regulation error [is] the same as
@@ -287,9 +287,13 @@ class HeightMapFileError(HeightMapError):
     """A height-map file cannot be used; the message names the file."""
 
 
-# Factors to um (lateral) and nm (height). "A" is the Angstrom as Gwyddion writes it.
-_TO_UM = {"m": 1e6, "mm": 1e3, "um": 1.0, "µm": 1.0, "nm": 1e-3, "pm": 1e-6, "A": 1e-4}
-_TO_NM = {"m": 1e9, "mm": 1e6, "um": 1e3, "µm": 1e3, "nm": 1.0, "pm": 1e-3, "A": 0.1}
+# Factors to um (lateral) and nm (height). The Angstrom as Gwyddion's unit parser
+# knows it ("AA", "Å" and the Angstrom sign); a bare "A" is the ampere (a current map).
+_ANGSTROM = ("AA", "\u00c5", "\u212b")
+_TO_UM = {"m": 1e6, "mm": 1e3, "um": 1.0, "µm": 1.0, "nm": 1e-3, "pm": 1e-6,
+          **dict.fromkeys(_ANGSTROM, 1e-4)}
+_TO_NM = {"m": 1e9, "mm": 1e6, "um": 1e3, "µm": 1e3, "nm": 1.0, "pm": 1e-3,
+          **dict.fromkeys(_ANGSTROM, 0.1)}
 
 Outside = Literal["clamp", "error"]
 
@@ -337,7 +341,11 @@ class HeightMap:
         name: str = "height map",
     ) -> None:
         self.name = name
-        arr = np.asarray(heights, dtype=float)
+        try:
+            arr = np.asarray(heights, dtype=float)
+        except (TypeError, ValueError):
+            raise HeightMapError(f"{name}: heights must be real numbers (a 2-D numeric "
+                                 f"array), got {np.asarray(heights).dtype} data") from None
         if arr.ndim != 2:
             raise HeightMapError(f"{name}: heights must be a 2-D array (rows along Y), "
                                  f"got shape {arr.shape}")
@@ -593,8 +601,12 @@ def sample_from_spec(name: str, **params: Any) -> BentPlane | SigmoidGrating | H
             kwargs["size"] = parts[0] if len(parts) == 1 else tuple(parts)
         if isinstance(kwargs.get("centred"), str):
             kwargs["centred"] = kwargs["centred"].strip().lower() in ("1", "true", "yes")
+        if str(path).lower().endswith(".npy") and not kwargs.get("size"):
+            raise ValueError(f"sample 'height_map': {path}: a .npy array carries no physical "
+                             "size; give its size in um (height_map_size_x, and "
+                             "height_map_size_y if not square)")
         try:
             return HeightMap.from_file(path, **kwargs)
-        except TypeError as exc:
+        except TypeError as exc:  # an option the file's format does not take
             raise ValueError(f"sample 'height_map': {exc}") from None
     raise ValueError(f"unknown sample {name!r}; expected one of {list(SAMPLES)}")

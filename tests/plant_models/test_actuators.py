@@ -101,7 +101,7 @@ class TestZ:
         assert model.output_unit == "nm"
 
     def test_none_raises_naming_model(self, coefficients):
-        with pytest.raises(UnstableModelError, match=r"G_zo is unstable.*right half plane"):
+        with pytest.raises(UnstableModelError, match=r"G_zo is unstable.*not in the open left"):
             z_actuator("none", coefficients)
 
     def test_none_with_allow_unstable_keeps_printed_poles(self, coefficients):
@@ -196,3 +196,43 @@ def test_reflect_is_magnitude_and_dc_preserving(re, im, stable, gain):
     assert new_num[-1] / new_den[-1] == num[-1] / den[-1]
     w = np.logspace(-2, 2, 50)
     np.testing.assert_allclose(_mag((new_num, new_den), w), _mag((num, den), w), rtol=1e-7)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    real_unstable=st.lists(st.floats(0.1, 10.0), min_size=1, max_size=3),
+    stable=st.lists(st.floats(-10.0, -0.1), min_size=0, max_size=2),
+    gain=st.floats(0.1, 10.0),
+)
+def test_reflect_keeps_dc_gain_for_any_count_of_real_unstable_poles(real_unstable, stable, gain):
+    """Each mirrored real pole flips the constant coefficient; an odd count negates num."""
+    den = np.real(np.poly([*real_unstable, *stable]))
+    num = np.array([gain])
+    new_num, new_den = reflect_unstable_poles(num, den)
+    assert np.all(np.roots(new_den).real < 0)
+    assert new_num[-1] / new_den[-1] == pytest.approx(num[-1] / den[-1], rel=1e-12)
+    w = np.logspace(-2, 2, 50)
+    np.testing.assert_allclose(_mag((new_num, new_den), w), _mag((num, den), w), rtol=1e-7)
+
+
+def test_a_single_real_unstable_pole_is_reflected_with_the_dc_gain_kept():
+    # 1/((s - 1)(s + 2)): DC gain -0.5 -> -1/((s + 1)(s + 2)), DC gain -0.5.
+    with pytest.warns(UnstableModelWarning):
+        model = actuator_from_tf([1.0], [1.0, 1.0, -2.0], name="G", output_unit="nm")
+    assert model.is_stable()
+    assert model.dc_gain() == pytest.approx(-0.5, rel=1e-12)
+
+
+@pytest.mark.parametrize("den", [[1.0, 0.0, 4.0], [1.0, 1.0, 0.0]], ids=["undamped", "integrator"])
+def test_poles_on_the_imaginary_axis_are_refused_by_reflect_with_the_reason(den):
+    with pytest.raises(UnstableModelError, match="imaginary axis; mirroring cannot move them"):
+        actuator_from_tf([1.0], den, name="G", output_unit="nm")
+
+
+def test_a_leading_zero_coefficient_is_stripped_not_misread():
+    # [0, 1, -1, 4] is s^2 - s + 4 (unstable pair), not a static gain.
+    with pytest.warns(UnstableModelWarning, match="G is unstable"):
+        model = actuator_from_tf([1.0], [0.0, 1.0, -1.0, 4.0], name="G", output_unit="nm")
+    assert model.is_stable()
+    assert len(model.poles()) == 2
+    assert model.dc_gain() == pytest.approx(0.25, rel=1e-12)

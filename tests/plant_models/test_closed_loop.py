@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tracemalloc
 
@@ -10,7 +11,7 @@ import pytest
 
 from es_controller_fmu.fixed_rate import FixedRateAdapter, FixedRateParams
 from plant_models import EpsRangeError, scenario_one
-from plant_models.closed_loop import COLUMNS, ReferenceSimulator
+from plant_models.closed_loop import COLUMNS, ReferenceSimulator, SimulationDivergedError
 
 K_SZ = 2.95e-3  # the paper's identified slope of |S_z(jw)|
 
@@ -49,13 +50,48 @@ def test_max_line_error_matches_the_paper_approximation_mid_scan(eps: float) -> 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
 def test_fixed_rate_run_ends_at_the_scan_end_with_tau_equal_eps_t() -> None:
-    sc = scenario_one(n_lines=4)  # a short scan: tau_end = 3.5 T_l
-    result = ReferenceSimulator(sc, fixed(0.05)).run(record_every=10)
+    sc = scenario_one(n_lines=4)  # a short scan: tau_end = 3.5 T_l; eps_bar = 0.0078 at N = 4
+    result = ReferenceSimulator(sc, fixed(0.006)).run(record_every=10)
     assert result.complete
     assert result.tau_end >= sc.pattern.tau_end
     t, tau = result.column("time"), result.column("tau")
-    np.testing.assert_allclose(tau, 0.05 * t, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(tau, 0.006 * t, rtol=1e-12, atol=1e-15)
     assert result.data.shape[1] == len(COLUMNS)
+    # Below the limit the loop stays bounded (above it, at eps = 0.05, e_z reached 1e184):
+    # the start transient peaks at 44 nm, then every line is within the paper's bound.
+    e_z = result.column("e_z")
+    assert np.isfinite(e_z).all()
+    assert np.abs(e_z).max() < 60.0
+    worst = paper_line_error(sc.pattern.tau_end, 0.006, n_lines=4)  # 2.2 nm, at y = +A_l
+    assert np.abs(e_z[t > 1.0]).max() < 1.1 * worst
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_commanded_eps_at_the_xy_limit_stops_the_run_with_t_and_tau() -> None:
+    """An adapter without eps_max that commands eps >= eps_bar is stopped, not simulated."""
+    sc = scenario_one(n_lines=4)
+    with pytest.raises(EpsRangeError, match=r"eps = 0\.05 >= eps_bar = 0\.0078.*t = 0 s"):
+        ReferenceSimulator(sc, fixed(0.05)).run()
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_non_finite_signal_stops_the_run_naming_t_and_tau() -> None:
+    class HoleySample:  # height undefined beyond x = 0.5 um
+        def height_and_gradient(self, x: float, y: float) -> tuple[float, float, float]:
+            return (math.nan if x > 0.5 else 0.0), 0.0, 0.0
+
+    sc = dataclasses.replace(scenario_one(), sample=HoleySample())
+    with pytest.raises(SimulationDivergedError, match=r"non-finite.*t = 0\.\d+ s, tau = "):
+        ReferenceSimulator(sc, fixed(0.02)).run(t_end=1.0)
+
+
+@pytest.mark.parametrize(("kwargs", "what"), [({"record_every": 0}, "record_every"),
+                                              ({"block_rows": 0}, "block_rows"),
+                                              ({"t_end": math.nan}, "t_end")])
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_bad_run_arguments_are_named(kwargs: dict, what: str) -> None:
+    with pytest.raises(ValueError, match=what):
+        ReferenceSimulator(scenario_one(), fixed(0.02)).run(**kwargs)
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")

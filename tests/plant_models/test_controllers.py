@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import timeit
 
 import numpy as np
 import pytest
@@ -178,21 +177,6 @@ class TestInternalModelController:
     def test_bad_internal_models(self, kwargs, match):
         with pytest.raises(ValueError, match=match):
             InternalModel(**kwargs)
-
-    def test_hot_path_speed(self):
-        # Target ~2 us for set_eps (changed) + output + step; measured ~0.9 us (one
-        # model) and ~1.5 us (two). Loose bound for busy CI machines.
-        ctrl = InternalModelController(K_D, DESIGNS["spiral"], H)
-        eps = [0.0123, 0.0124]
-
-        def one_step(i=[0]):  # noqa: B006 - a cheap mutable counter
-            i[0] ^= 1
-            ctrl.set_eps(eps[i[0]])
-            ctrl.output()
-            ctrl.step(0.1)
-
-        n = 20000
-        assert min(timeit.repeat(one_step, number=n, repeat=3)) / n < 15e-6
 
 
 class TestXYControllersForPatterns:

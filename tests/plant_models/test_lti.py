@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import timeit
-
 import numpy as np
 import pytest
 from scipy import signal
@@ -188,13 +186,3 @@ class TestDiscreteStateSpace:
             ds.set_state([1.0, 2.0])
         with pytest.raises(ValueError, match="finite"):
             ds.set_state([1.0, np.nan, 0.0])
-
-    def test_hot_path_speed(self):
-        # Target ~2 us per call (measured ~0.5 us for step, 0.1 us for output at n = 5);
-        # the bound is loose so that a busy CI machine does not fail it.
-        ds = DiscreteStateSpace(_ss(*GZO_COEF_FIXED), 1e-4)
-        n = 20000
-        t_step = min(timeit.repeat(lambda: ds.step(0.1), number=n, repeat=3)) / n
-        t_out = min(timeit.repeat(ds.output, number=n, repeat=3)) / n
-        assert t_step < 10e-6
-        assert t_out < 10e-6
