@@ -17,7 +17,7 @@ import sys
 import uuid
 from collections.abc import Callable, Sequence
 from typing import Any
-from xml.etree.ElementTree import Element, SubElement
+from xml.etree.ElementTree import Element, SubElement, tostring
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
@@ -154,9 +154,9 @@ class UnitSlave(Fmi2Slave):
                 real.set("unit", unit)
         self._insert_unit_definitions(root)
         self._write_dependencies(root, names, index_of)
-        root.set("guid", "{" + str(self._stable_guid(names)) + "}")
         # A build timestamp would make every rebuild differ; FMI 2 makes it optional.
         root.attrib.pop("generationDateAndTime", None)
+        root.set("guid", "{" + str(self._stable_guid(root)) + "}")
         return root
 
     def _insert_unit_definitions(self, root: Element) -> None:
@@ -198,10 +198,10 @@ class UnitSlave(Fmi2Slave):
             for index in calculated:
                 SubElement(initial, "Unknown", {"index": index})
 
-    def _stable_guid(self, names: list[str]) -> uuid.UUID:
-        digest = hashlib.sha256()
-        digest.update(self.modelName.encode())
-        for name in names:
-            digest.update(name.encode())
-            digest.update(self._units.get(name, "").encode())
+    @staticmethod
+    def _stable_guid(root: Element) -> uuid.UUID:
+        # The fingerprint of the whole description (every variable, start value,
+        # causality, unit and dependency), so a changed interface gets a new GUID.
+        root.set("guid", "")
+        digest = hashlib.sha256(tostring(root, encoding="utf-8"))
         return uuid.UUID(bytes=digest.digest()[:16], version=5)

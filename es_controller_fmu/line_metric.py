@@ -24,6 +24,8 @@ from es_controller_fmu.windows import DelayLine, MovingIntegral, MovingMax
 
 __all__ = ["LineMetric"]
 
+_INF = math.inf
+
 
 class LineMetric:
     """Per-sample ``(L_e, L_s, q)`` of a scan-rate adapter.
@@ -64,15 +66,30 @@ class LineMetric:
         """
         L_e = self._window.push(tau, abs(e_z))
         L_s = self._delay.push(tau, eps)
-        return L_e, L_s, self._perf(L_e, L_s)
+        q = self._perf(L_e, L_s)
+        if not -_INF < q < _INF:  # a NaN or inf would poison the windows for good
+            raise ValueError(self._bad_q(q, L_e, L_s, e_z))
+        return L_e, L_s, q
 
     def _push_lp(self, tau: float, e_z: float, eps: float) -> tuple[float, float, float]:
         """Like :meth:`_push_max` for a finite ``p``."""
-        integral = self._window.push(tau, abs(e_z) ** self._p)
+        try:
+            power = abs(e_z) ** self._p
+        except OverflowError:
+            raise ValueError(f"|e_z|^p overflows: e_z = {e_z!r} nm with p = {self._p!r}; "
+                             "the Z loop has diverged") from None
+        integral = self._window.push(tau, power)
         # A tiny negative from cancellation in the running sum must not give NaN.
         L_e = (integral * self._inv_t) ** self._inv_p if integral > 0.0 else 0.0
         L_s = self._delay.push(tau, eps)
-        return L_e, L_s, self._perf(L_e, L_s)
+        q = self._perf(L_e, L_s)
+        if not -_INF < q < _INF:
+            raise ValueError(self._bad_q(q, L_e, L_s, e_z))
+        return L_e, L_s, q
+
+    def _bad_q(self, q: float, L_e: float, L_s: float, e_z: float) -> str:
+        return (f"the performance function {self.params.performance!r} returned q = {q!r} "
+                f"for L_e = {L_e!r} nm, L_s = {L_s!r} (e_z = {e_z!r} nm); it must be finite")
 
     def snapshot(self) -> tuple[Any, ...]:
         """An independent copy of the state (window buffers included)."""

@@ -11,7 +11,10 @@ input, ``doStep``, ``getReal`` of every output.
 from __future__ import annotations
 
 import argparse
+import atexit
+import shutil
 import sys
+import tempfile
 import time
 import warnings
 from collections.abc import Sequence
@@ -26,7 +29,10 @@ __all__ = ["benchmark_fmu", "main"]
 def benchmark_fmu(path: Path, steps: int = 20_000, h: float = 1e-4) -> dict[str, float]:
     """``{"do_step_us": ..., "exchange_us": ...}`` for the FMU at ``path``."""
     md = fmpy.read_model_description(str(path))
-    unzipped = fmpy.extract(str(path))
+    # A pythonfmu FMU's sources must stay until the process ends (shared sys.modules).
+    unzipped = tempfile.mkdtemp(prefix="fmu_bench_")
+    atexit.register(shutil.rmtree, unzipped, ignore_errors=True)
+    fmpy.extract(str(path), unzipdir=unzipped)
     slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
     inputs = [v.valueReference for v in md.modelVariables
@@ -37,16 +43,21 @@ def benchmark_fmu(path: Path, steps: int = 20_000, h: float = 1e-4) -> dict[str,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         slave.instantiate()
-    slave.setupExperiment(startTime=0.0)
-    slave.enterInitializationMode()
-    slave.exitInitializationMode()
+    initialised = False
     try:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        initialised = True
         raw = slave.fmi2DoStep
         component = slave.component
         t0 = time.perf_counter()
+        failed = 0
         for k in range(steps):
-            raw(component, k * h, h, 1)
+            failed |= raw(component, k * h, h, 1)
         do_step = (time.perf_counter() - t0) / steps
+        if failed:  # a failing FMU must not be timed as if it worked
+            raise RuntimeError(f"{path.name}: fmi2DoStep returned an error status")
         t0 = time.perf_counter()
         for k in range(steps, 2 * steps):
             if inputs:
@@ -55,7 +66,8 @@ def benchmark_fmu(path: Path, steps: int = 20_000, h: float = 1e-4) -> dict[str,
             slave.getReal(outputs)
         exchange = (time.perf_counter() - t0) / steps
     finally:
-        slave.terminate()
+        if initialised:  # FMI 2 allows no terminate before initialisation has ended
+            slave.terminate()
         slave.freeInstance()
     return {"do_step_us": 1e6 * do_step, "exchange_us": 1e6 * exchange}
 

@@ -110,7 +110,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         paths = build_all(args.output_dir)
-    except FmuBuildError as exc:
+    except (FmuBuildError, ValueError, TypeError, OSError) as exc:
+        # A scenario definition the models refuse, or a folder that cannot be written.
         print(f"error: {exc}", file=sys.stderr)
         return 1
     print(f"{len(paths)} files in {args.output_dir} ({time.perf_counter() - t0:.1f} s)")

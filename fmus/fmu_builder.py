@@ -38,12 +38,15 @@ _NOT_BUNDLED = {"fmus": ("native",)}
 
 
 def _copy_package(src: Path, dest: Path) -> None:
-    caches = shutil.ignore_patterns("__pycache__", "*.pyc")
     skipped = set(_NOT_BUNDLED.get(src.name, ()))
 
     def ignore(folder: str, names: list[str]) -> set[str]:
-        out = set(caches(folder, names))
-        if Path(folder) == src:
+        # Python sources only: editor backups, caches or stray data in the working tree
+        # must not change an FMU's bytes.
+        here = Path(folder)
+        out = {n for n in names
+               if not (n.endswith(".py") or ((here / n).is_dir() and n != "__pycache__"))}
+        if here == src:
             out |= skipped & set(names)
         return out
 

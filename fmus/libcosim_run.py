@@ -110,10 +110,15 @@ class _Variables:
 
 def _set_start_value(execution: object, variables: _Variables, text: str, value: str) -> None:
     index, ref, type_, _ = variables[text]
+    try:
+        number = float(value) if type_ == _REAL else int(value) if type_ == _INTEGER else 0
+    except ValueError:
+        kind = "a real number" if type_ == _REAL else "an integer"
+        raise ValueError(f"-p {text}={value!r}: {text} expects {kind}") from None
     if type_ == _REAL:
-        ok = execution.real_initial_value(index, ref, float(value))
+        ok = execution.real_initial_value(index, ref, number)
     elif type_ == _INTEGER:
-        ok = execution.integer_initial_value(index, ref, int(value))
+        ok = execution.integer_initial_value(index, ref, number)
     elif type_ == _BOOLEAN:
         ok = execution.boolean_initial_value(index, ref, value.strip().lower() in ("1", "true"))
     else:
@@ -158,9 +163,11 @@ def run_libcosim(ssp: Path, *, stop_time: float | None = None, tau_stop: float |
     if record_every < 1:
         raise ValueError(f"record_every must be >= 1, not {record_every}")
     h = _step_size(ssp)
+    if stop_time is not None and not (math.isfinite(stop_time) and stop_time > 0):
+        raise ValueError(f"--stop-time must be a positive time in s, not {stop_time!r}")
     if stop_time is None:
         default = _ssd_root(ssp).find(f"{{{_SSD_NS}}}DefaultExperiment")
-        stop_time = float(default.get("stopTime")) if default is not None else math.nan
+        stop_time = float(default.get("stopTime", "nan")) if default is not None else math.nan
     if not math.isfinite(stop_time) or stop_time <= 0:
         raise ValueError(f"{ssp.name}: give a positive --stop-time (the SSD has none)")
     log_output_level(CosimLogLevel.WARNING)
@@ -241,9 +248,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                         metavar="COMP.VAR=VALUE", help="start value set through libcosim")
     parser.add_argument("--record-every", type=int, default=1, metavar="K")
     args = parser.parse_args(argv)
-    result = run_libcosim(args.ssp, stop_time=args.stop_time, tau_stop=args.tau_stop,
-                          variables=args.variable, parameters=_parse_parameters(args.parameter),
-                          record_every=args.record_every)
+    try:
+        result = run_libcosim(args.ssp, stop_time=args.stop_time, tau_stop=args.tau_stop,
+                              variables=args.variable,
+                              parameters=_parse_parameters(args.parameter),
+                              record_every=args.record_every)
+    except (OSError, ValueError, KeyError, RuntimeError, zipfile.BadZipFile) as exc:
+        # KeyError's str() is its repr: show the message itself.
+        text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"libcosim_run: {args.ssp}: {text}", file=sys.stderr)
+        return 2
     with args.output.open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(result.names)

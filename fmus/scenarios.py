@@ -123,7 +123,7 @@ EPS_MAX_FRACTION = 0.9
 
 # Time-averaged eps = tau_end / t_end of the adaptive scan of the same scene (reference
 # simulator, h = 1e-4 s, eps_max as derived here): Scenario One 65.39 s, Scenario Two
-# 43.09 s, triangular raster (raster_es) 47.87 s of physical time.
+# 80.3 s, triangular raster (raster_es) 47.87 s of physical time.
 FIXED_RATES: Mapping[str, float] = MappingProxyType({
     "scenario1": 0.01522,
     "scenario2": 0.01245,

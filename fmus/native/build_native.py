@@ -53,20 +53,36 @@ def native_platform() -> str | None:
 
 
 def find_compiler() -> str | None:
-    """The C compiler to use: ``$CC``, else ``gcc``, else ``cc``; None if there is none."""
-    for name in (os.environ.get("CC"), "gcc", "cc"):
-        if name:
-            path = shutil.which(name)
-            if path:
-                return path
+    """The C compiler to use: ``$CC``, else ``gcc``, else ``cc``; None if there is none.
+
+    Raises
+    ------
+    FmuBuildError
+        ``$CC`` names a compiler that is not there (a silent fallback would build with
+        another compiler than the one asked for).
+    """
+    chosen = os.environ.get("CC")
+    if chosen:
+        path = shutil.which(chosen)
+        if path is None:
+            raise FmuBuildError(f"$CC = {chosen!r} is not an executable on the PATH")
+        return path
+    for name in ("gcc", "cc"):
+        path = shutil.which(name)
+        if path:
+            return path
     return None
 
 
 def _compile(compiler: str, sources: Path, main_source: str, target: Path) -> str:
     """Compile the one translation unit; the compiler's diagnostics (empty when clean)."""
     # Relative paths inside the sources folder: the binary records no temporary path.
-    done = subprocess.run([compiler, *CFLAGS, "-o", str(target), main_source, "-lm"],
-                          cwd=sources, capture_output=True, text=True, timeout=300, check=False)
+    try:
+        done = subprocess.run([compiler, *CFLAGS, "-o", str(target), main_source, "-lm"],
+                              cwd=sources, capture_output=True, text=True, timeout=300,
+                              check=False)
+    except subprocess.TimeoutExpired:
+        raise FmuBuildError(f"{main_source}: the C compiler {compiler} took over 300 s") from None
     if done.returncode != 0:
         raise FmuBuildError(f"{main_source}: the C compiler failed:\n{done.stderr[-4000:]}")
     return done.stderr

@@ -173,10 +173,8 @@ def test_the_three_fmus_are_drop_in_replacements(fmu_paths: dict[str, Path]) -> 
         assert md.coSimulation.canGetAndSetFMUstate
         interfaces.append({(v.name, v.causality, v.type, v.unit) for v in md.modelVariables
                            if v.causality in ("input", "output")})
-        index = {v: i + 1 for i, v in enumerate(md.modelVariables)}
         for unknown in md.outputs:   # outputs depend on the state only
             assert unknown.dependencies == [], unknown.variable.name
-        del index
     assert interfaces[0] == interfaces[1] == interfaces[2]
     assert interfaces[0] == {
         ("e_z", "input", "Real", "nm"), ("grad_x", "input", "Real", "nm/um"),
@@ -185,6 +183,28 @@ def test_the_three_fmus_are_drop_in_replacements(fmu_paths: dict[str, Path]) -> 
         ("L_e", "output", "Real", "nm"), ("eta", "output", "Real", "nm2"),
         ("limit_active", "output", "Boolean", None), ("optimiser_on", "output", "Boolean", None),
     }
+
+
+@pytest.mark.parametrize(("kind", "params", "expected"), [
+    ("es", {"eps_hat0": 0.03}, {"eps": 0.03, "eps_hat": 0.03}),
+    ("es", {"eps_hat0": 0.03, "eps_max": 0.031}, {"eps_hat": 0.03, "limit_active": True}),
+    ("fixed", {"eps_fixed": 0.021}, {"eps": 0.021, "eps_hat": 0.021}),
+], ids=["es", "es-limit", "fixed"])
+def test_outputs_in_initialisation_mode_follow_the_parameters(
+        fmu_paths: dict[str, Path], kind: str, params: dict[str, Any],
+        expected: dict[str, Any]) -> None:
+    """``initial="calculated"`` outputs read before exit reflect the parameters set so far."""
+    fmu = _Fmu(fmu_paths[kind], f"{kind}-init", params)  # still in initialisation mode
+    try:
+        names = REALS + BOOLS
+        before = dict(zip(names, fmu.outputs(), strict=True))
+        for name, value in expected.items():
+            assert before[name] == pytest.approx(value), (name, before)
+        fmu.start()
+        after = dict(zip(names, fmu.outputs(), strict=True))
+        assert after == before
+    finally:
+        fmu.close()
 
 
 def test_every_parameter_has_a_unit_and_a_description(fmu_paths: dict[str, Path]) -> None:
@@ -212,3 +232,18 @@ def test_bad_parameter_fails_initialisation_with_its_name(
         fmu.start()
     assert failure.value.status == 4   # fmi2Fatal
     assert any(match in message for message in fmu.log), fmu.log
+
+
+def test_the_guid_fingerprints_the_whole_description() -> None:
+    """Same description, same GUID (reproducible builds); a changed start value, a new one."""
+    from es_controller_fmu.es_adapter_fmu import ExtremumSeekingAdapterFmu
+
+    def guid(**starts: float) -> str:
+        slave = ExtremumSeekingAdapterFmu(instance_name="guid", resources="/tmp")
+        for name, value in starts.items():
+            setattr(slave, name, value)
+        return slave.to_xml().get("guid")
+
+    assert guid() == guid()
+    assert guid(eps_hat0=0.03) != guid()
+    assert guid(eps_hat0=0.03) == guid(eps_hat0=0.03)

@@ -82,3 +82,18 @@ def test_delayed_rate_is_eps_at_tau_minus_tau_phi() -> None:
 def test_bad_metric_params(kwargs: dict, match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         LineMetricParams(**kwargs)
+
+
+def test_a_non_finite_q_is_refused_naming_the_performance_function() -> None:
+    # |e_z| = 1e160 nm: -(L_e - 4)^2 overflows to -inf, which would poison the MOPP window.
+    metric = LineMetric(LineMetricParams(line_period=T_L))
+    metric.push(0.0, 1.0, 0.02)
+    with pytest.raises(ValueError, match=r"performance function 'setpoint' returned "
+                                         r"q = -inf for L_e = 1e\+160 nm"):
+        metric.push(1e-4, 1e160, 0.02)
+
+
+def test_an_overflowing_lp_power_is_refused_naming_e_z() -> None:
+    metric = LineMetric(LineMetricParams(p=3.0, line_period=T_L))
+    with pytest.raises(ValueError, match=r"\|e_z\|\^p overflows: e_z = 1e\+200 nm with p = 3"):
+        metric.push(0.0, 1e200, 0.02)

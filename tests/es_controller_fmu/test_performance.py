@@ -42,11 +42,18 @@ def test_asymmetric_penalises_overshoot_more() -> None:
     assert q(4.5, 0.0) < q(3.5, 0.0) < 0.0
 
 
-def test_every_builtin_documents_its_defaults() -> None:
+def test_every_builtin_documents_and_applies_its_defaults() -> None:
+    """Each parameter is in the formula; no params means the documented defaults."""
+    points = [(3.0, 0.01), (4.5, 0.02), (6.0, 0.05)]
     for name, b in BUILTIN_PERFORMANCE.items():
-        assert b.name == name
-        q = resolve_performance(name, 4.0, dict(b.defaults))
-        assert math.isfinite(q(4.0, 0.02))
+        for param in b.defaults:
+            assert param in b.formula, (name, param)
+        implicit = resolve_performance(name, 4.0)
+        documented = resolve_performance(name, 4.0, dict(b.defaults))
+        assert [implicit(*x) for x in points] == [documented(*x) for x in points]
+        if b.defaults:  # and the parameters matter
+            doubled = resolve_performance(name, 4.0, {k: 2 * v for k, v in b.defaults.items()})
+            assert [doubled(*x) for x in points] != [documented(*x) for x in points], name
 
 
 def test_user_function_by_module_and_name() -> None:

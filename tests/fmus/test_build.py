@@ -97,3 +97,19 @@ def test_two_builds_give_identical_bytes(build_dir: Path, tmp_path: Path) -> Non
     assert first.keys() == second.keys()
     different = sorted(n for n in first if first[n] != second[n])
     assert different == []
+
+
+def test_only_python_sources_are_bundled(tmp_path: Path) -> None:
+    """Untracked clutter in a package folder cannot change an FMU's bytes."""
+    from fmus.fmu_builder import _copy_package
+
+    src = tmp_path / "pkg"
+    (src / "sub").mkdir(parents=True)
+    (src / "__pycache__").mkdir()
+    for name in ("__init__.py", "core.py~", "notes.txt", "sub/mod.py", "sub/data.npy",
+                 "__pycache__/core.cpython-311.pyc"):
+        (src / name).write_text("x")
+    _copy_package(src, tmp_path / "out")
+    copied = sorted(str(p.relative_to(tmp_path / "out")) for p in (tmp_path / "out").rglob("*")
+                    if p.is_file())
+    assert copied == ["__init__.py", "sub/mod.py"]

@@ -97,3 +97,29 @@ def test_command_line_writes_the_signals_as_csv(build_dir: Path, tmp_path: Path)
     # The start value set through libcosim took effect: tau = 0.03 t (before the dither).
     tau = data[:, header.index("adapter.tau")]
     assert tau[-1] == pytest.approx(0.03 * 0.01, rel=1e-3)
+
+
+@pytest.mark.parametrize(("args", "expected"), [
+    (["--stop-time", "-1"], "--stop-time must be a positive time in s, not -1.0"),
+    (["--stop-time", "0.001", "-p", "adapter.nothing=1"],
+     "libcosim knows no variable 'adapter.nothing'"),
+    (["--stop-time", "0.001", "-p", "adapter.eps_hat0=fast"],
+     "-p adapter.eps_hat0='fast': adapter.eps_hat0 expects a real number"),
+], ids=["stop-time", "unknown-variable", "bad-value"])
+def test_command_line_errors_name_the_problem(build_dir: Path, tmp_path: Path, args: list[str],
+                                              expected: str,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    code = main([str(build_dir / "scenario1.ssp"), "--output", str(tmp_path / "o.csv"),
+                 *args])
+    err = capsys.readouterr().err
+    assert code == 2 and expected in err, err
+    assert "Traceback" not in err
+
+
+def test_a_file_that_is_not_an_ssp_is_named(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    bogus = tmp_path / "bogus.ssp"
+    bogus.write_text("not a zip")
+    assert main([str(bogus), "--stop-time", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "bogus.ssp" in err and "zip" in err, err

@@ -256,11 +256,15 @@ def test_eps_bar_is_the_stability_limit_of_plant_models(paths: dict[str, Path], 
      "closed loop: poles 5502-1.491e+04j, 5502+1.491e+04j rad/s"),
     ("ZControllerNative", {"z_fix": "none"}, "parameters 'z_gain', 'coefficients', 'z_fix': "
      "Z loop (G_zo with its controller) is unstable"),
+    # Finite gains whose loop matrices overflow: refused, not an endless balancing loop.
+    ("ZControllerNative", {"z_gain": 1.7e308}, "the Z loop's poles cannot be computed"),
+    ("XyControllerNative", {"xy_gain": 1e308}, "the closed-loop eigenvalues did not converge"),
     ("ScanGeneratorNative", {"scans": 0}, "parameter 'scans' must be >= 1"),
     ("ScanGeneratorNative", {"scan_size": 0.0}, "parameter 'scan_size' must be > 0 um"),
 ], ids=["sample", "a-nan", "duty", "pitch", "z-fix-none", "coefficients", "height-map",
         "pattern", "n_lines", "xy-gain", "line-period", "xy-unstable-everywhere", "z-gain",
-        "z-unstable-gain", "z-fix-none-loop", "scans", "size"])
+        "z-unstable-gain", "z-fix-none-loop", "z-gain-overflow", "xy-gain-overflow", "scans",
+        "size"])
 def test_bad_parameter_fails_initialisation_naming_it(paths: dict[str, Path], name: str,
                                                      params: dict, match: str) -> None:
     log = initialisation_error(paths[name], params, status=3)  # fmi2Error

@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
+from fmus.fmu_builder import FmuBuildError
 from fmus.native import build_native
 from fmus.native.build_native import CFLAGS, build_native_fmus
 from fmus.native.codegen import NATIVE_SPECS, fmi_headers_dir
@@ -213,3 +214,9 @@ def test_the_pythonfmu_fmus_do_not_bundle_the_native_sources(fmu_paths: dict[str
         names = zf.namelist()
     assert "resources/fmus/component_base.py" in names
     assert not [n for n in names if n.startswith("resources/fmus/native")]
+
+
+def test_a_missing_cc_is_an_error_not_a_silent_fallback(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CC", "no-such-compiler-xyz")
+    with pytest.raises(FmuBuildError, match=r"\$CC = 'no-such-compiler-xyz' is not an executable"):
+        build_native.find_compiler()

@@ -220,7 +220,11 @@ static int nat_eigenvalues(int n, const double *m, double *re, double *im) {
     double a[NAT_EIG_MAX + 1][NAT_EIG_MAX + 1], wr[NAT_EIG_MAX + 1], wi[NAT_EIG_MAX + 1];
     if (n < 1 || n > NAT_EIG_MAX) return -1;
     for (int i = 1; i <= n; ++i)
-        for (int j = 1; j <= n; ++j) a[i][j] = m[(i - 1) * n + (j - 1)];
+        for (int j = 1; j <= n; ++j) {
+            a[i][j] = m[(i - 1) * n + (j - 1)];
+            /* Balancing divides an infinite column sum by 4 for ever: refuse it here. */
+            if (!isfinite(a[i][j])) return -1;
+        }
     nat_balance(n, a);
     nat_hessenberg(n, a);
     if (nat_hqr(n, a, wr, wi)) return -1;

@@ -76,6 +76,9 @@ static int nat_expm(int n, const double *a, double *out) {
         for (int i = 0; i < n; ++i) col += fabs(a[i * n + j]);
         if (col > norm) norm = col;
     }
+    /* A non-finite or astronomically large norm has no meaningful exponential, and
+       the int conversion of its log would be undefined. */
+    if (!isfinite(norm) || norm > 1e300) return -1;
     int s = 0;
     if (norm > theta13) s = (int)ceil(log2(norm / theta13));
     for (int k = 0; k < nn; ++k) as[k] = ldexp(a[k], -s); /* exact: a power of two */

@@ -12,7 +12,6 @@
 #define NAT_BISECT_RTOL 1e-10
 #define NAT_LOOP_MAX 10 /* actuator (<= 5 states) + controller (<= 5 states) */
 
-/* The eps input before it is connected or set: see fmus/xy_controller_fmu.py. */
 struct NatModel {
     NatValues v;
     double h;
