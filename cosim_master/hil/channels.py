@@ -15,9 +15,10 @@ plant *input*: ``u_x``, ...). ``cosim_master/hil/examples/`` holds complete file
         Device name, for messages and the hardware watchdog (``"Dev1"``).
     ``sample_clock`` (str, default ``""``)
         nidaqmx: source terminal of the input task's sample clock; ``""`` is the onboard
-        clock. The output task always runs on the input task's sample clock.
+        clock.
     ``output_clock`` (str, default ``"/<device>/ai/SampleClock"``)
-        nidaqmx: where the output task takes its sample clock from.
+        nidaqmx: where the output task takes its sample clock from; by default the input
+        task's sample clock, so that both run on the same edges.
     ``watchdog_timeout`` (float s, default 0 = none)
         nidaqmx: arm the device's hardware watchdog; if the program stops refreshing it
         (crash, ``kill -9``) the device drives every output with a numeric ``safe`` value
@@ -32,6 +33,7 @@ plant *input*: ``u_x``, ...). ``cosim_master/hil/examples/`` holds complete file
         ``[[output]]``. Unique within the file.
     ``channel`` (str)
         Physical channel, e.g. ``"Dev1/ai0"``; the ``sim`` backend accepts any text.
+        Unique within the file (compared ignoring case, as NI-DAQmx does).
     ``range`` ([low, high] in V)
         The voltage range at the terminal; the DAQ saturates outside it, and ADC/DAC
         quantisation spans it.
@@ -304,6 +306,7 @@ def parse_channel_map(text: str, source: str = "<string>") -> ChannelMap:
         raise ChannelMapError(f"{source}: no [[input]] entry; the DAQ must read at least one "
                               "plant output")
     seen: dict[str, str] = {}
+    wired: dict[str, str] = {}
     for kind, entries in (("input", inputs), ("output", outputs)):
         for i, c in enumerate(entries, start=1):
             where = f"[[{kind}]] entry {i} (signal {c.signal!r})"
@@ -311,6 +314,12 @@ def parse_channel_map(text: str, source: str = "<string>") -> ChannelMap:
                 raise ChannelMapError(f"{source}: {where}: signal {c.signal!r} is already "
                                       f"mapped by {seen[c.signal]}")
             seen[c.signal] = where
+            # One terminal cannot carry two signals (a copy-paste slip, usually).
+            physical = c.channel.strip().lower()
+            if physical in wired:
+                raise ChannelMapError(f"{source}: {where}: channel {c.channel!r} is already "
+                                      f"used by {wired[physical]}")
+            wired[physical] = where
     return ChannelMap(source=source, inputs=inputs, outputs=outputs, device=device,
                       sample_clock=_text(source, "[daq]", daq, "sample_clock", ""),
                       output_clock=output_clock, watchdog_timeout=watchdog, terminal=terminal)

@@ -151,6 +151,7 @@ class DaqComponent:
         self._opened = False
         self._ended = False
         self._steps = 0
+        self._warmup_misses = 0  # deadline misses reported by the end of the warm-up
         self._bus: np.ndarray | None = None
 
     # -- description -------------------------------------------------------------------
@@ -223,11 +224,18 @@ class DaqComponent:
         if self._misses_slot is not None:
             bus[self._misses_slot] = driver.deadline_misses
         stop = self.policy.stop_after
-        if stop is not None and self._steps >= self.policy.warmup and \
-                driver.consecutive_misses >= stop:
-            raise ComponentError(self.name, f"{driver.consecutive_misses} deadline misses in "
-                                 f"a row (policy: {self.policy.describe()}); the DAQ is put in "
-                                 "its safe state")
+        if stop is not None:
+            if self._steps < self.policy.warmup:
+                self._warmup_misses = driver.deadline_misses
+            else:
+                # Only the part of the run after the warm-up counts: the run of misses
+                # can reach back into the warm-up, the misses since cannot.
+                run = min(driver.consecutive_misses,
+                          driver.deadline_misses - self._warmup_misses)
+                if run >= stop:
+                    raise ComponentError(
+                        self.name, f"{run} deadline misses in a row (policy: "
+                        f"{self.policy.describe()}); the DAQ is put in its safe state")
         self._steps += 1
 
     def write_inputs(self) -> None:

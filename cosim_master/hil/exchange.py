@@ -15,8 +15,9 @@ the command sequence word, which the master wakes only when the DAQ says it slee
 load), so the futex wait has a short timeout: a lost wake-up costs at most that, never a
 hang.
 
-Layout (one page-aligned file mapping in ``/dev/shm``, unlinked as soon as the child has
-mapped it): an int64 header, then float64 values::
+Layout (one page-aligned file mapping in ``/dev/shm``; the virtual DAQ unlinks it right
+after creating it and hands the child an inherited descriptor, so that no name is left
+behind whenever either side dies): an int64 header, then float64 values::
 
     header[CMD]        k + 1 when the command of step k has been written (master)
     header[SAMPLE]     k + 1 when the sample of step k has been written (child)
@@ -123,19 +124,26 @@ class Exchange:
         The backing file (gone after :meth:`unlink`).
     """
 
-    def __init__(self, path: Path, n_in: int, n_out: int, *, create: bool) -> None:
+    def __init__(self, path: Path, n_in: int, n_out: int, *, create: bool,
+                 fd: int | None = None) -> None:
         self.path = Path(path)
         self.n_in, self.n_out = n_in, n_out
+        # An open descriptor to hand to a child (``pass_fds``); see create_unlinked.
+        self.fd: int | None = None
+        self._linked = create  # the name is ours to remove
         size = 8 * (_HEADER + _WORDS // 2 + _VALUES + n_out + n_in)
         size = max(mmap.PAGESIZE, -(-size // mmap.PAGESIZE) * mmap.PAGESIZE)
-        flags = os.O_RDWR | (os.O_CREAT | os.O_EXCL if create else 0)
-        fd = os.open(self.path, flags, 0o600)
+        own = fd is None
+        if fd is None:
+            flags = os.O_RDWR | (os.O_CREAT | os.O_EXCL if create else 0)
+            fd = os.open(self.path, flags, 0o600)
         try:
             if create:
                 os.ftruncate(fd, size)
             self._map = mmap.mmap(fd, size)
         finally:
-            os.close(fd)
+            if own:
+                os.close(fd)
         self.header = np.frombuffer(self._map, dtype=np.int64, count=_HEADER, offset=0)
         self.word = np.frombuffer(self._map, dtype=np.int32, count=_WORDS, offset=8 * _HEADER)
         base = _HEADER + _WORDS // 2
@@ -158,12 +166,49 @@ class Exchange:
         return cls(Path(name), n_in, n_out, create=True)
 
     @classmethod
+    def create_unlinked(cls, n_in: int, n_out: int) -> Exchange:
+        """A new zeroed block whose file is unlinked at once; :attr:`fd` stays open.
+
+        Pass :attr:`fd` to the child (``pass_fds``, then :meth:`attach_fd`) and close it
+        with :meth:`close_fd` once the child runs: with no name in ``/dev/shm`` at any
+        time after this returns, a master killed at any moment leaks nothing.
+        """
+        folder = "/dev/shm" if os.path.isdir("/dev/shm") else tempfile.gettempdir()
+        fd, name = tempfile.mkstemp(prefix="cosim_hil_", suffix=".shm", dir=folder)
+        try:
+            os.unlink(name)
+            ex = cls(Path(name), n_in, n_out, create=True, fd=fd)
+            ex._linked = False  # gone already: a later unlink must not hit a namesake
+        except BaseException:
+            os.close(fd)
+            raise
+        ex.fd = fd
+        return ex
+
+    @classmethod
     def attach(cls, path: str | Path, n_in: int, n_out: int) -> Exchange:
         """Map the block the master created."""
         return cls(Path(path), n_in, n_out, create=False)
 
+    @classmethod
+    def attach_fd(cls, fd: int, n_in: int, n_out: int) -> Exchange:
+        """Map the block of an inherited descriptor (closed here: the mapping stays)."""
+        try:
+            return cls(Path(f"/proc/self/fd/{fd}"), n_in, n_out, create=False, fd=fd)
+        finally:
+            os.close(fd)
+
+    def close_fd(self) -> None:
+        """Close :attr:`fd` (idempotent); the mappings stay valid."""
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
     def unlink(self) -> None:
         """Remove the backing file; the mappings stay valid (idempotent)."""
+        if not self._linked:
+            return
+        self._linked = False
         try:
             os.unlink(self.path)
         except FileNotFoundError:
@@ -171,6 +216,7 @@ class Exchange:
 
     def close(self) -> None:
         """Drop the numpy views and unmap (idempotent)."""
+        self.close_fd()
         if self._map.closed:
             return
         del self.header, self.word, self.values, self.command, self.sample, self.futex

@@ -37,6 +37,7 @@ devices do not) only the device can tell: the error then names the property.
 from __future__ import annotations
 
 import ctypes
+import time
 from typing import Any
 
 import numpy as np
@@ -120,7 +121,8 @@ class NidaqDriver:
         self._ai: Any = None
         self._ao: Any = None
         self._watchdog: Any = None
-        self._scales: list[str] = []
+        self._watchdog_running = False
+        self._watchdog_left_to_expire = False
         self._started = False
         self._closed = False
         self._safe: dict[str, Any] | None = None
@@ -186,7 +188,6 @@ class NidaqDriver:
         nidaqmx.scale.Scale.create_lin_scale(
             name, spec.scale, y_intercept=spec.offset,
             pre_scaled_units=nidaqmx.constants.UnitsPreScaled.VOLTS, scaled_units=spec.unit)
-        self._scales.append(name)
         return name
 
     def _late_to_warnings(self, task: Any) -> None:
@@ -224,6 +225,7 @@ class NidaqDriver:
         try:
             if self._watchdog is not None:
                 self._watchdog.start()
+                self._watchdog_running = True
             if self._ao is not None:
                 self._ao.start()
             self._ai.start()
@@ -254,7 +256,10 @@ class NidaqDriver:
         """Write the commands; they are output on the next sample clock."""
         self._outputs[self._written_index] = values
         try:
-            self._write(self._outputs, timeout=self.timeout)
+            # No AO task (no [[output]], or the only one closed by the hardware): nothing
+            # to write, but the watchdog still wants its refresh.
+            if self._ao is not None:
+                self._write(self._outputs, timeout=self.timeout)
             self._steps += 1
             if self._watchdog is not None and self._steps % self._watchdog_every == 0:
                 self._watchdog.reset_timer()
@@ -276,7 +281,12 @@ class NidaqDriver:
         return self.pacer.consecutive_late
 
     def safe_state(self) -> dict[str, Any]:
-        """Write the safe values, let one sample clock output them, stop the tasks."""
+        """Write the safe values, let one sample clock output them, stop the tasks.
+
+        Not started (before :meth:`start`, or the input clock failed to start): a
+        hardware-timed output task would never generate what is written, so the task is
+        switched to on-demand timing and started first, which outputs at once.
+        """
         if self._safe is not None:
             return self._safe
         if self._ao is None:
@@ -288,6 +298,13 @@ class NidaqDriver:
             if spec.safe is not None:
                 safe[i] = spec.safe
         try:
+            if not self._started:
+                from nidaqmx.constants import SampleTimingType
+
+                self._ao.stop()  # no-op if it never ran
+                if self.hardware_timed:
+                    self._ao.timing.samp_timing_type = SampleTimingType.ON_DEMAND
+                self._ao.start()  # on demand: every write is output at once
             self._write(safe, timeout=self.timeout)
             if self._started and self.hardware_timed:
                 self._wait()  # output on the next sample clock
@@ -301,7 +318,11 @@ class NidaqDriver:
         return self._safe
 
     def close(self) -> None:
-        """Stop and clear the tasks (the watchdog last: it guards until the end)."""
+        """Stop and clear the tasks (the watchdog last: it guards until the end).
+
+        If the safe state was not reached, the watchdog (no longer refreshed) is left to
+        expire before it is cleared, so that the device drives its expiration states.
+        """
         if self._closed:
             return
         self._closed = True
@@ -309,6 +330,10 @@ class NidaqDriver:
         for task in (self._ai, self._ao, self._watchdog):
             if task is None:
                 continue
+            if task is self._watchdog and self._watchdog_running and \
+                    not (self._safe or {}).get("reached"):
+                self._watchdog_left_to_expire = True
+                time.sleep(1.1 * self.channel_map.watchdog_timeout)
             try:
                 task.close()
             except Exception as exc:
@@ -327,5 +352,6 @@ class NidaqDriver:
             "watchdog_timeout_s": self.channel_map.watchdog_timeout or None,
             "deadline_misses": self.deadline_misses,
             "safe_state": self._safe,
+            "watchdog_left_to_expire": self._watchdog_left_to_expire,
             "close_errors": getattr(self, "_close_errors", []),
         }

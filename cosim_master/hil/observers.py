@@ -11,7 +11,9 @@ results, and why:
     through the wrapped observers in blocks, so their files are exactly what ``cosim
     run`` writes, and memory stays flat. If the process is killed outright, the rows so
     far are still in ``recorded_rows.f64`` (float64, row-major; ``recorded_rows.json``
-    describes the run), and :func:`replay_directory` turns them into the results.
+    describes the run), and :func:`replay_directory` turns them into the results (there
+    is no ``cosim`` command for it: ``python -c "from cosim_master.hil.observers import
+    replay_directory as r; print(r('RESULTS_FOLDER'))"``).
 :class:`TimingObserver`
     After the summary is written, adds ``timing`` (rates, lateness percentiles, deadline
     misses) and ``daq`` (backend, safe state, saturations) to it, and prints one line.

@@ -38,7 +38,7 @@ from .daq_component import DaqComponent, DeadlinePolicy
 from .loops import HilLoops, HilPlan, plan_hil
 from .observers import DeferredObservers, TimingObserver
 from .sim import SimDaq, SimOptions
-from .sim_plant import FmuPlantSource, ModelPlantSource
+from .sim_plant import MODEL_SCENARIOS, FmuPlantSource, ModelPlantSource
 
 __all__ = ["HilOptions", "HilResult", "make_driver", "run_hil"]
 
@@ -220,8 +220,12 @@ def _sim_plant(options: HilOptions, plan: HilPlan, scenario: Scenario
                ) -> FmuPlantSource | ModelPlantSource:
     spec = options.sim_plant
     loops = options.loops
-    if spec.startswith("models"):
+    if spec == "models" or spec.startswith("models:"):
         name = spec.partition(":")[2] or "scenario_one"
+        # Checked here: the process would only find out after the master has set up.
+        if name not in MODEL_SCENARIOS:
+            raise ScenarioError(f"--sim-plant {spec}: plant_models scenario must be one of "
+                                f"{', '.join(MODEL_SCENARIOS)}, not {name!r}")
         return ModelPlantSource(name, closes_z=loops.hardware_closes_z)
     fmu = scenario.component(loops.plant).source if spec == "ssp" else Path(spec)
     if not fmu.exists() or (fmu.suffix != ".fmu" and not fmu.is_dir()):

@@ -176,6 +176,7 @@ class SimDaq:
         self._closed = False
         self._safe: dict[str, Any] | None = None
         self._final: dict[str, Any] = {}
+        self._said: str | None = None
         self.pid: int | None = None
 
     # -- configuration ---------------------------------------------------------------------
@@ -193,9 +194,12 @@ class SimDaq:
     def open(self) -> None:
         """Create the shared block and spawn the process (it imports while the master sets up)."""
         n_in, n_out = len(self.channel_map.inputs), len(self.written)
-        self._ex = Exchange.create(n_in, n_out)
+        # Unlinked at once, handed over as a descriptor: nothing in /dev/shm to leak,
+        # whenever the master or the child dies.
+        self._ex = Exchange.create_unlinked(n_in, n_out)
         self._ex.values[PERIOD] = self.period
         self._ex.values[DEADLINE] = self.deadline if math.isfinite(self.deadline) else 1e300
+        theirs = None
         try:
             # A fresh interpreter (not multiprocessing's spawn, which re-imports the
             # caller's __main__ and fails in scripts without a main guard); pickles over
@@ -205,17 +209,18 @@ class SimDaq:
             mine.close()
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "cosim_master.hil.sim_process", str(theirs.fileno()),
-                 str(self._ex.path), str(n_in), str(n_out)],
-                pass_fds=(theirs.fileno(),), close_fds=True)
-            theirs.close()
+                 str(self._ex.fd), str(n_in), str(n_out)],
+                pass_fds=(theirs.fileno(), self._ex.fd), close_fds=True)
             self.pid = self._proc.pid
             self._expect("attached", self.options.start_timeout)
         except BaseException:
             self.close()
             raise
         finally:
+            if theirs is not None:
+                theirs.close()  # also when Popen failed
             if self._ex is not None:
-                self._ex.unlink()  # both sides have it mapped: nothing left in /dev/shm
+                self._ex.close_fd()  # the child has its own copy
 
     def start(self) -> None:
         """Build the plant in the process and publish the sample at ``t0``."""
@@ -293,6 +298,10 @@ class SimDaq:
             self._safe = {"reached": False, "reason": self._death()}
         else:
             try:
+                if self._started and self._ex.header[SAMPLE] != self._k + 1:
+                    # The command written last is applied before the safe state, not
+                    # after it (where it would undo the safe values).
+                    self._wait_sample(self._k + 1)
                 self._request(("safe",))
                 self._safe = {"reached": True, "outputs": self._expect("safe", 5.0)}
             except DaqError as exc:
@@ -346,7 +355,9 @@ class SimDaq:
 
     # -- messages ----------------------------------------------------------------------------
     def _request(self, message: tuple[Any, ...]) -> None:
-        if self._started:
+        # Always, not only once started: after a start that timed out the process may
+        # still enter its step loop, and reads the pipe there only when flagged.
+        if self._ex is not None:
             self._ex.header[REQUEST] = 1  # the process leaves its wait loop for the pipe
             self._ex.futex.wake()
         try:
@@ -369,6 +380,8 @@ class SimDaq:
                     raise DaqError(self._death()) from None
                 if got == "error":
                     raise DaqError(f"virtual DAQ: {payload}")
+                if got == "started" and kind != "started":
+                    continue  # the late answer to a start that timed out
                 if got != kind:
                     raise DaqError(f"virtual DAQ: expected {kind!r}, got {got!r}")
                 return payload
@@ -380,6 +393,10 @@ class SimDaq:
 
     def _death(self) -> str:
         code = self._proc.poll() if self._proc is not None else None
+        said = self._last_words()
+        if said:
+            return (f"virtual DAQ process (pid {self.pid}): {said}; the plant is gone, "
+                    "nothing can be commanded any more")
         if code is None:
             return f"virtual DAQ process (pid {self.pid}) stopped answering"
         if code < 0:
@@ -391,3 +408,17 @@ class SimDaq:
             how = f"exited with code {code}"
         return (f"virtual DAQ process (pid {self.pid}) {how} at step {self._k}; "
                 "the plant is gone, nothing can be commanded any more")
+
+    def _last_words(self) -> str | None:
+        """The error the process sent before it ended (a plant that failed mid-run)."""
+        if self._said is not None or self._conn is None or self._conn.closed:
+            return self._said
+        try:
+            while self._conn.poll(0):
+                got, payload = self._conn.recv()
+                if got == "error":
+                    self._said = str(payload)  # kept: safe_state() and close() ask again
+                    break
+        except (EOFError, OSError):
+            pass
+        return self._said

@@ -28,7 +28,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-__all__ = ["FmuPlantSource", "ModelPlantSource", "SimPlant", "make_plant"]
+__all__ = ["MODEL_SCENARIOS", "FmuPlantSource", "ModelPlantSource", "SimPlant", "make_plant"]
+
+# The plant_models scenarios a ModelPlantSource can name.
+MODEL_SCENARIOS = ("scenario_one", "scenario_two", "raster_comparison")
 
 
 @dataclass(frozen=True)
@@ -214,8 +217,7 @@ class _ModelPlant:
         from plant_models.lti import DiscreteStateSpace
 
         factory = getattr(scenarios, source.scenario, None)
-        if source.scenario not in ("scenario_one", "scenario_two", "raster_comparison") or \
-                factory is None:
+        if source.scenario not in MODEL_SCENARIOS or factory is None:
             raise ValueError(f"plant_models scenario must be scenario_one, scenario_two or "
                              f"raster_comparison, not {source.scenario!r}")
         unknown = [o for o in outputs if o not in self._OUTPUTS]

@@ -49,23 +49,29 @@ _PREEMPTED_S = 1e-3
 _BACKOFF_STEPS = 10000
 
 
-def main(conn: Connection, shm_path: str, n_in: int, n_out: int) -> None:
+def main(conn: Connection, shm_fd: int, n_in: int, n_out: int) -> None:
     """Entry point of the spawned process.
 
     Messages from the master: ``("start", config)`` builds the plant and publishes the
-    first sample; ``("safe",)`` drives the outputs to the safe state; ``("report",)``;
-    ``("close",)``. Replies are ``(kind, payload)``; ``("error", text)`` on failure.
+    first sample; ``("safe",)`` drives the outputs to the safe state; ``("close",)``.
+    Replies are ``(kind, payload)``; ``("error", text)`` on failure. ``shm_fd`` is the
+    inherited descriptor of the (already unlinked) shared block.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     parent = os.getppid()
-    ex = Exchange.attach(shm_path, n_in, n_out)
+    ex = Exchange.attach_fd(shm_fd, n_in, n_out)
     conn.send(("attached", os.getpid()))
     daq = None
     try:
         while True:
             message = conn.recv()
             kind = message[0]
+            if kind != "start":
+                # The master flags every message; a flag left set would make the step
+                # loop read the pipe for a message that was already handled. (Not after
+                # "start": a flag set then belongs to the next message.)
+                ex.header[REQUEST] = 0
             if kind == "start":
                 try:
                     daq = _build(message[1])
@@ -120,6 +126,7 @@ def _run(conn: Connection, ex: Exchange, daq: Any, parent: int, spin: float) -> 
     # spinning starves the master; then sleep at once for a while.
     spin_now = spin
     calm_until = 0
+    safe = False
     while True:
         want = k + 1
         if header[CMD] != want and not header[REQUEST]:
@@ -148,50 +155,59 @@ def _run(conn: Connection, ex: Exchange, daq: Any, parent: int, spin: float) -> 
                     if os.getppid() != parent:  # the master died: make safe, leave
                         daq.safe_state()
                         return
-        if header[REQUEST]:
+        # A command written before a control request is applied first: handled after a
+        # "safe", it would put the controller's value back on the retracted output.
+        if header[CMD] != want:
             header[REQUEST] = 0
-            if _control(conn, daq):
+            kind = _control(conn, daq)
+            if kind in ("closed", "gone"):
                 return
+            safe = safe or kind == "safe"
             continue
-        arrived = perf()
-        origin = values[ORIGIN]
-        # The command of step k is due by the sample instant k plus the deadline.
-        late = bool(origin) and arrived > origin + k * values[PERIOD] + values[DEADLINE]
-        daq.step(command.tolist(), late, sample)
-        if late:
-            misses += 1
-            run += 1
-            header[MISSES] = misses
-        else:
-            run = 0
-        header[RUN] = run
+        if not safe:  # in the safe state the outputs stay there: commands are ignored
+            arrived = perf()
+            origin = values[ORIGIN]
+            # The command of step k is due by the sample instant k plus the deadline.
+            late = bool(origin) and arrived > origin + k * values[PERIOD] + values[DEADLINE]
+            try:
+                daq.step(command.tolist(), late, sample)
+            except Exception as exc:
+                # Said over the pipe: the master's error names it (a traceback on
+                # stderr and an exit code would not).
+                conn.send(("error", f"the plant failed at step {k}: {_describe(exc)}"))
+                return
+            if late:
+                misses += 1
+                run += 1
+                header[MISSES] = misses
+            else:
+                run = 0
+            header[RUN] = run
         k = want
         header[SAMPLE] = k + 1  # publish after the sample is written
         if k == calm_until:
             spin_now = spin
 
 
-def _control(conn: Connection, daq: Any) -> bool:
-    """Handle one control message; True when the master closed."""
+def _control(conn: Connection, daq: Any) -> str:
+    """Handle one control message; what was done: "safe", "closed", "gone" or "error"."""
     try:
         message = conn.recv()
     except (EOFError, OSError):
         daq.safe_state()
-        return True
+        return "gone"
     kind = message[0]
     try:
         if kind == "safe":
             conn.send(("safe", daq.safe_state()))
-        elif kind == "report":
-            conn.send(("report", {**daq.report(), "registers": daq.registers()}))
-        elif kind == "close":
+            return "safe"
+        if kind == "close":
             conn.send(("closed", {**daq.report(), "registers": daq.registers()}))
-            return True
-        else:
-            conn.send(("error", f"unexpected message {kind!r}"))
+            return "closed"
+        conn.send(("error", f"unexpected message {kind!r}"))
     except Exception as exc:
         conn.send(("error", _describe(exc)))
-    return False
+    return "error"
 
 
 def _describe(exc: BaseException) -> str:
@@ -202,6 +218,6 @@ def _describe(exc: BaseException) -> str:
 
 
 if __name__ == "__main__":
-    # python -m cosim_master.hil.sim_process FD SHM_PATH N_IN N_OUT (started by SimDaq.open)
-    _fd, _path, _n_in, _n_out = sys.argv[1:5]
-    main(Connection(int(_fd)), _path, int(_n_in), int(_n_out))
+    # python -m cosim_master.hil.sim_process FD SHM_FD N_IN N_OUT (started by SimDaq.open)
+    _fd, _shm_fd, _n_in, _n_out = sys.argv[1:5]
+    main(Connection(int(_fd)), int(_shm_fd), int(_n_in), int(_n_out))

@@ -10,6 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from cosim_master.sweep.cluster import ClusterError, positive_workers
+
 from .plan import FIGURES
 
 __all__ = ["add_reproduce_command", "reproduce_command"]
@@ -32,7 +34,7 @@ def add_reproduce_command(subparsers: argparse._SubParsersAction) -> argparse.Ar
     p.add_argument("--quick", action="store_true",
                    help="the reduced version CI affords (fewer lines and sweep points, "
                    "about 10 minutes on 2 cores)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
+    p.add_argument("--workers", type=positive_workers, default=None, metavar="N",
                    help="local worker processes (default: one per CPU)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="use the Dask scheduler at ADDRESS instead of a local cluster "
@@ -63,6 +65,9 @@ def reproduce_command(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"cosim reproduce: error: {exc}", file=sys.stderr)
         return 2
+    except ClusterError as exc:
+        print(f"cosim reproduce: error: {exc}", file=sys.stderr)
+        return 2 if exc.usage else 1
     missing = [f.figure for f in result.figures if not f.files]
     if log is not None:
         log(f"{result.runs} scans ({result.ran} run, {result.skipped} skipped, "

@@ -28,7 +28,7 @@ from cosim_master.sweep.executor import Log, find_finished, run_points
 from cosim_master.sweep.table import table_rows, write_table
 
 from . import raster, scenario_one, scenario_two
-from .plan import FIGURES, Plan, ReproduceConfig, make_plan
+from .plan import FIGURES, STEP, Plan, ReproduceConfig, make_plan
 from .results import FigureResult, write_results
 from .runset import MissingRun, RunSet
 
@@ -170,7 +170,7 @@ def reproduce(output_dir: str | Path, *, config: ReproduceConfig | None = None,
         "wall time": f"{wall:.0f} s for this invocation; the scans took "
                      f"{_worker_time(results):.0f} s of worker time in all",
         "physical time simulated": f"{_physical(results):.0f} s",
-        "step": "1e-4 s (10 kHz), the SSPs' communication step",
+        "step": f"{STEP:g} s ({1e-3 / STEP:g} kHz), the SSPs' communication step",
     }
     md, js = write_results(made, out, header=header)
     return ReproduceResult(output_dir=out, results_md=md, results_json=js,

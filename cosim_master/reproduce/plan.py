@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
+from cosim_master.sweep.executor import FollowUpError
 from cosim_master.sweep.points import Point, expand
 from cosim_master.sweep.spec import RunSettings, SweepSpec
 from cosim_master.sweep.task import PointResult
@@ -181,7 +182,14 @@ class Plan:
         return any(family in FIGURE_FAMILIES[f] for f in self.figures)
 
     def follow_up(self, point: Point, result: PointResult) -> list[Point]:
-        """The fixed-rate scan of the same duration as a finished nominal adaptive scan."""
+        """The fixed-rate scan of the same duration as a finished nominal adaptive scan.
+
+        Raises
+        ------
+        FollowUpError
+            The adaptive scan gives no usable duration, or its rate is unsafe; the
+            executor records it as a failed run of the fixed-rate family.
+        """
         family = point.meta.get("family")
         nominal = dict(point.values).get("adapter.eps_hat0") == self.config.nominal_start
         if not result.ok or not nominal or result.summary is None:
@@ -197,13 +205,24 @@ class Plan:
     def _equal_duration(self, point: Point, result: PointResult, family: str, ssp: str,
                         pattern: str, n: int) -> Point:
         summary = result.summary or {}
-        duration = float(summary["scan_duration_s"])
-        tau_end = float(summary["run"]["tau_end"])
+        why = f"{family}: no fixed-rate scan of equal duration to {point.label}"
+        run = summary.get("run")
+        duration = summary.get("scan_duration_s")
+        tau_end = run.get("tau_end") if isinstance(run, Mapping) else None
+        if summary.get("scan_complete") is not True:
+            raise FollowUpError(f"{why}: its scan did not complete ({result.reason})",
+                                {"family": family})
+        if not (_positive(duration) and _positive(tau_end)):
+            raise FollowUpError(f"{why}: its summary lacks a positive scan_duration_s and "
+                                f"run.tau_end (got {duration!r}, {tau_end!r})",
+                                {"family": family})
         # 6 digits: the same adaptive result always gives the same point (and key).
-        eps = float(f"{tau_end / duration:.6g}")
+        eps = float(f"{float(tau_end) / float(duration):.6g}")
+        tau_end = float(tau_end)
         bar = _eps_bar(pattern, n)
         if not eps < bar:
-            raise ValueError(f"{family}: eps_fixed = {eps} is at or above eps_bar = {bar}")
+            raise FollowUpError(f"{why}: eps_fixed = {eps} is at or above eps_bar = {bar}",
+                                {"family": family})
         spec = SweepSpec(name=family, ssp=scenario_file(self.build_dir, ssp),
                          overrides=(("n_lines", n),),
                          parameters=(("adapter.eps_fixed", (eps,)),),
@@ -329,6 +348,12 @@ def _settings(config: ReproduceConfig, scans: int = 1, images: bool = False,
               stop_time: float | None = None) -> RunSettings:
     return RunSettings(scans=scans, stop_time=stop_time, record_every=config.record_every,
                        timeseries=True, images=images)
+
+
+def _positive(value: object) -> bool:
+    """A finite number above 0 (not a bool, not None)."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and \
+        math.isfinite(value) and value > 0
 
 
 def _fixed_stop_time(tau_end: float, eps: float) -> float:

@@ -2,9 +2,12 @@
 
 This module's one job is loading: :func:`load_run` reads ``timeseries.csv`` and
 ``summary.json`` of one results folder into a :class:`RunData`, whose columns the
-figures and metrics use by name. The time series is decimated (``record_every``) but
+figures and metrics use by name. The time series is decimated (``record_every``);
 ``L_e``, the moving maximum of ``|e_z|`` over the last line, is computed by the adapter
-at every step, so :meth:`RunData.line_maxima` is exact whatever the decimation.
+at every step, so :meth:`RunData.line_maxima` reads the maximum of a whole line, but at
+the last recorded row before the line end: up to ``record_every - 1`` steps early, its
+window misses the line's last steps and covers as many of the line before (exact only
+with ``record_every = 1`` or when line ends fall on recorded rows).
 """
 
 from __future__ import annotations

@@ -190,13 +190,17 @@ def sim1_2(runs: RunSet, config: ReproduceConfig, out: Path) -> FigureResult:
     lines = [n for n, _ in data]
     result.numbers.update({"n_lines": lines, "rms_after_switch_on": whole,
                            "rms_second_scan": second})
-    decreasing = all(b < a for a, b in pairwise(whole))
-    listing = ", ".join(f"N = {n}: {v:.2e}" for n, v in zip(lines, whole, strict=True))
-    listing2 = ", ".join(f"{v:.2e}" for v in second)
+    # Judged on the second scan: the start transient lasts a fixed time in tau, so an RMS
+    # from the optimiser's start dilutes it more the longer the scan (the larger N), and
+    # would fall with N even if the adaptation did not improve at all.
+    decreasing = all(b < a for a, b in pairwise(second))
+    listing = ", ".join(f"N = {n}: {v:.2e}" for n, v in zip(lines, second, strict=True))
+    listing2 = ", ".join(f"{v:.2e}" for v in whole)
     result.claim("The adaptation error reduces as N increases",
-                 f"RMS(eps_hat - eps*) from the optimiser's start: {listing} (second scan "
-                 f"only: {listing2})", decreasing,
-                 "the RMS over both scans (from T_l + 2 pi/omega) falls strictly with N")
+                 f"RMS(eps_hat - eps*) over the second scan: {listing} (both scans from the "
+                 f"optimiser's start: {listing2})", decreasing,
+                 "the RMS over the second scan (tau >= tau_end, the start transient over) "
+                 "falls strictly with N")
     return result
 
 
@@ -280,9 +284,13 @@ def sim1_4(runs: RunSet, config: ReproduceConfig, out: Path) -> FigureResult:
         f"fixed L_e = {f['mean']:.2f} ± {f['std']:.2f} nm (range {f['min']:.2f}-"
         f"{f['max']:.2f}): spread {f['std'] / a['std']:.1f}x the adaptive one",
         a["std"] < 0.5 * f["std"], "adaptive std of L_e below half the fixed-rate std")
-    result.claim(
-        "Both scans take the same time",
-        f"{a['duration_s']:.2f} s adaptive, {f['duration_s']:.2f} s fixed "
-        f"(eps_fixed = tau_end / T_adaptive = {eps_fixed:.5g})",
-        abs(mismatch) < EQUAL_DURATION, f"durations within {EQUAL_DURATION:.0%}")
+    # Not a claim: eps_fixed = tau_end / T_adaptive makes it true by construction; it only
+    # checks that the fixed-rate run is the one the plan meant.
+    same = abs(mismatch) < EQUAL_DURATION
+    result.notes.append(
+        f"Sanity check (true by construction, not a claim): both scans take the same "
+        f"time, {a['duration_s']:.2f} s adaptive, {f['duration_s']:.2f} s fixed (eps_fixed "
+        f"= tau_end / T_adaptive = {eps_fixed:.5g}): "
+        + (f"ok, within {EQUAL_DURATION:.0%}" if same else
+           f"FAILED, {mismatch:+.1%}: the fixed-rate run is not the planned one"))
     return result

@@ -203,7 +203,7 @@ def sim2_2(runs: RunSet, config: ReproduceConfig, out: Path) -> FigureResult:
                           + ", ".join(str(n) for n, _ in data) + ", Scenario Two")
     fig = new_figure(8.0, 4.5)
     ax = fig.subplots()
-    means, distance = [], []
+    means, distance, second = [], [], []
     for i, (n, run) in enumerate(data):
         tau = run.tau
         scan = theory.tau_end("spiral", n)
@@ -212,6 +212,8 @@ def sim2_2(runs: RunSet, config: ReproduceConfig, out: Path) -> FigureResult:
         outer = outer_half(n, tau)
         means.append(float(np.mean(run["L_e"][outer])))
         distance.append(metrics.rms(run["L_e"][outer] - config.e_z_star))
+        later = outer & (tau >= scan)
+        second.append(metrics.rms(run["L_e"][later] - config.e_z_star))
     ax.axhline(config.e_z_star, color="k", ls="--", lw=0.8, label="$e_z^*$")
     ax.set_xlim(0.0, 2.0)
     ax.set_ylim(0.0, 2.5 * config.e_z_star)
@@ -236,6 +238,7 @@ def sim2_2(runs: RunSet, config: ReproduceConfig, out: Path) -> FigureResult:
                                                run["eps_hat"][rows]))
     result.numbers.update({"n_lines": lines, "L_e_mean_outer_half": means,
                            "L_e_rms_from_set_point_outer_half": distance,
+                           "L_e_rms_from_set_point_outer_half_second_scan": second,
                            "L_e_at_edge_end_of_scan_1": at_edge,
                            "rank_correlation_eps_hat_radius_inward_outer_half": inward})
     result.claim(
@@ -244,12 +247,16 @@ def sim2_2(runs: RunSet, config: ReproduceConfig, out: Path) -> FigureResult:
         + ", ".join(f"N = {n}: {m:.2f} nm" for n, m in zip(lines, means, strict=True)),
         all(abs(m / config.e_z_star - 1.0) < 2 * SET_POINT for m in means),
         f"every mean within {2 * SET_POINT:.0%} of e_z*")
+    # Judged on the second scan: the start transient lasts a fixed time, so over both
+    # scans it weighs less the larger N, and the RMS would fall with N regardless.
     result.claim(
         "The transient improves as N increases",
-        "RMS(L_e - e_z*) over the same rows: "
-        + ", ".join(f"N = {n}: {d:.2f} nm" for n, d in zip(lines, distance, strict=True)),
-        all(b < a for a, b in pairwise(distance)),
-        "the RMS falls strictly with N")
+        "RMS(L_e - e_z*) over the same rows of the second scan: "
+        + ", ".join(f"N = {n}: {d:.2f} nm" for n, d in zip(lines, second, strict=True))
+        + " (both scans: " + ", ".join(f"{d:.2f}" for d in distance) + " nm)",
+        all(b < a for a, b in pairwise(second)),
+        "the RMS over the second scan (tau >= tau_end, the start transient over) falls "
+        "strictly with N")
     result.claim(
         "(sim2_1) Adapted to the edge, the scan rate reduces as the spiral radius grows",
         "inward scan, radius >= A_l/sqrt(2): rank correlation of eps_hat with the radius "
@@ -287,6 +294,8 @@ def sim2_4(runs: RunSet, config: ReproduceConfig, out: Path) -> FigureResult:
     adaptive = runs.get("s2_start", eps_hat0=config.nominal_start)
     reference = _fixed(runs)
     if reference is None:
+        for member in runs.members("s2_fixed"):
+            runs.load(member)  # one that failed: its MissingRun says what failed
         raise MissingRun("sim2_4: no fixed-rate run (did the adaptive scan fail?)")
     fixed, eps_fixed = reference
     n = config.n_two

@@ -16,12 +16,39 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from distributed import Client
 
-__all__ = ["WORKER_ENVIRONMENT", "default_workers", "open_client"]
+__all__ = ["WORKER_ENVIRONMENT", "ClusterError", "default_workers", "open_client",
+           "positive_workers"]
 
-# Set in every worker process before it starts (the master's matrices are tiny: threaded
-# BLAS only adds contention), and figures are drawn without a display.
+# The workers' environment (the master's matrices are tiny: threaded BLAS only adds
+# contention; figures are drawn without a display). A Nanny's ``env`` is applied inside
+# the worker process after the interpreter has started and imported distributed (and
+# numpy, whose BLAS reads its thread count once, at load): too late for BLAS. So
+# open_client also puts them in this process's environment while the local workers are
+# spawned, and they inherit them from the start.
 WORKER_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
                       "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+
+
+class ClusterError(RuntimeError):
+    """No client could be opened; ``usage`` when the arguments were wrong (exit code 2)."""
+
+    def __init__(self, message: str, *, usage: bool = False) -> None:
+        super().__init__(message)
+        self.usage = usage
+
+
+def positive_workers(text: str) -> int:
+    """``--workers`` as argparse ``type``: an integer >= 1, else a one-line usage error."""
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of worker processes, "
+                                         f"not {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1 worker process, not {n}")
+    return n
 
 
 def default_workers() -> int:
@@ -52,18 +79,23 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
 
     Raises
     ------
-    ImportError
-        dask.distributed is not installed (``pip install 'afm-es-cosim[sweep]'``).
-    ValueError
-        ``workers`` < 1.
+    ClusterError
+        dask.distributed is not installed (``pip install 'afm-es-cosim[sweep]'``), the
+        scheduler cannot be reached or its address is malformed, or ``workers`` < 1.
     """
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:
-        raise ImportError("cosim sweep and cosim reproduce need dask.distributed: pip "
-                          "install 'afm-es-cosim[sweep]'") from exc
+        raise ClusterError("cosim sweep and cosim reproduce need dask.distributed: pip "
+                           "install 'afm-es-cosim[sweep]'") from exc
     if scheduler is not None:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler)
+        except ValueError as exc:  # malformed address
+            raise ClusterError(f"--scheduler {scheduler}: {exc}", usage=True) from None
+        except OSError as exc:  # refused, timed out (TimeoutError is an OSError)
+            raise ClusterError(f"--scheduler {scheduler}: cannot reach the scheduler: "
+                               f"{exc}") from None
         try:
             yield client
         finally:
@@ -71,11 +103,20 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         return
     n = default_workers() if workers is None else int(workers)
     if n < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+        raise ClusterError(f"workers must be >= 1, got {workers}", usage=True)
     # A free port for the scheduler's HTTP server (and dashboard): the default 8787 would
     # clash with a second study on the same machine.
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", env=dict(WORKER_ENVIRONMENT))
+    saved = {k: os.environ.get(k) for k in WORKER_ENVIRONMENT}
+    os.environ.update(WORKER_ENVIRONMENT)  # inherited by the workers spawned now
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", env=dict(WORKER_ENVIRONMENT))
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     try:
         client = Client(cluster)
         try:

@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from .cluster import ClusterError, positive_workers
 from .spec import SweepSpecError, load_spec
 from .sweep import run_sweep
 
@@ -28,7 +29,7 @@ def add_sweep_command(subparsers: argparse._SubParsersAction) -> argparse.Argume
     p.add_argument("spec", type=Path, metavar="SPEC", help="the study (.toml, .yaml)")
     p.add_argument("--output-dir", type=Path, default=None,
                    help="study folder (default results/sweep/<name>)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
+    p.add_argument("--workers", type=positive_workers, default=None, metavar="N",
                    help="local worker processes (default: one per CPU)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="use the Dask scheduler at ADDRESS instead of a local cluster "
@@ -41,7 +42,8 @@ def add_sweep_command(subparsers: argparse._SubParsersAction) -> argparse.Argume
 
 
 def sweep_command(args: argparse.Namespace) -> int:
-    """Run the study; exit code 0 if every point is ok, 1 if any is not, 2 for a bad SPEC."""
+    """Run the study; exit code 0 if every point is ok, 1 if any is not (or no cluster could
+    be opened), 2 for a bad SPEC or a bad cluster argument."""
     try:
         spec = load_spec(args.spec)
         out = args.output_dir or Path("results") / "sweep" / spec.name
@@ -53,6 +55,9 @@ def sweep_command(args: argparse.Namespace) -> int:
     except SweepSpecError as exc:
         print(f"cosim sweep: error: {exc}", file=sys.stderr)
         return 2
+    except ClusterError as exc:
+        print(f"cosim sweep: error: {exc}", file=sys.stderr)
+        return 2 if exc.usage else 1
     if not args.quiet:
         print(f"{result.ran} run, {result.skipped} skipped (finished before), "
               f"{len(result.not_ok)} not ok; table {result.table}")

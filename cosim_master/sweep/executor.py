@@ -5,7 +5,9 @@ reuses a finished result, submits the others (one task each, so each scan has a 
 process to itself) and collects results as they complete. A point may depend on
 another's result (the fixed-rate scan of the same duration as an adaptive one):
 ``follow_up`` is called with every result and may return new points, which are
-submitted at once, so the workers never wait for a whole stage to finish.
+submitted at once, so the workers never wait for a whole stage to finish. A follow-up
+that raises does not abort the others: it is recorded as a failed entry (see
+:class:`FollowUpError`), so that the report can name it.
 """
 
 from __future__ import annotations
@@ -22,10 +24,22 @@ from .task import PointResult, finished_result, run_point, write_point_file
 if TYPE_CHECKING:
     from distributed import Client
 
-__all__ = ["Log", "find_finished", "run_points"]
+__all__ = ["FollowUpError", "Log", "find_finished", "run_points"]
 
 Log = Callable[[str], object]
 FollowUp = Callable[[Point, PointResult], Sequence[Point]]
+
+
+class FollowUpError(Exception):
+    """A follow-up could not be made; ``meta`` goes into the failed entry's point meta.
+
+    Any exception of a follow-up is recorded; this one lets the caller say where the
+    failed entry belongs (e.g. ``{"family": "s1_fixed"}``).
+    """
+
+    def __init__(self, message: str, meta: dict[str, object] | None = None) -> None:
+        super().__init__(message)
+        self.meta = dict(meta or {})
 
 
 def run_points(points: Sequence[Point], root: str | Path, client: Client | None, *,
@@ -61,6 +75,26 @@ def run_points(points: Sequence[Point], root: str | Path, client: Client | None,
     queue = None
     done = 0
 
+    def follow(point: Point, result: PointResult) -> None:
+        if follow_up is None:
+            return
+        try:
+            new = follow_up(point, result)
+        except Exception as exc:
+            # Recorded, not raised: the other points and the report must not be lost.
+            label = point.label or point.key
+            meta = {**point.meta, "cost": 0.0, "follow_up_of": point.key,
+                    "family": "", **getattr(exc, "meta", {})}
+            failed = dataclasses.replace(point, label=f"follow-up of {label}", meta=meta)
+            key = f"{point.key}-follow-up"
+            outcome = PointResult(key=key, status="error", reason="follow-up failed",
+                                  error=f"{type(exc).__name__}: {exc}",
+                                  folder=root / point.folder_name, wall_time_s=float("nan"))
+            order[key] = (failed, outcome)
+            report(failed, outcome)
+            return
+        add(new)
+
     def report(point: Point, result: PointResult) -> None:
         nonlocal done
         done += 1
@@ -84,8 +118,7 @@ def run_points(points: Sequence[Point], root: str | Path, client: Client | None,
             previous = order[point.key][1]
             if previous is not None:
                 report(point, previous)
-                if follow_up is not None:
-                    add(follow_up(point, previous))
+                follow(point, previous)
                 continue
             if client is None:
                 raise ValueError(f"point {point.label or point.key} must run, but no "
@@ -116,8 +149,7 @@ def run_points(points: Sequence[Point], root: str | Path, client: Client | None,
             write_point_file(point, result)
         order[point.key] = (point, result)
         report(point, result)
-        if follow_up is not None:
-            add(follow_up(point, result))
+        follow(point, result)
     return {key: (point, result) for key, (point, result) in order.items()
             if result is not None}
 

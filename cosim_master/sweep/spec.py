@@ -79,6 +79,7 @@ _WINDOWS = ("scan", "second_half", "steady_state")
 _STATISTICS = ("count", "nonfinite", "mean", "std", "min", "max")
 # Expanded ranges are rounded so that 0.1 + 0.2 prints (and hashes) as 0.3.
 _DIGITS = 12
+_MAX_VALUES = 100_000  # values one range may expand to
 
 
 class SweepSpecError(ValueError):
@@ -196,7 +197,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     suffix = path.suffix.lower()
     if suffix == ".toml":
         try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
+            data = tomllib.loads(_read_text(path))
         except tomllib.TOMLDecodeError as exc:
             raise SweepSpecError(source, "<file>", f"valid TOML ({exc})") from None
     elif suffix in (".yaml", ".yml"):
@@ -260,11 +261,8 @@ def spec_from_mapping(data: Any, *, base_dir: str | Path = ".", source: str = "<
         (name_, _values(value, f"parameters.{name_}", source))
         for name_, value in _flatten(data.get("parameters", {}), "parameters", source,
                                      ranges=True))
-    base_names = {n for n, _ in base}
-    for name_, _ in parameters:
-        if name_ in base_names:
-            raise SweepSpecError(source, f"parameters.{name_}", "a parameter that is not "
-                                 "also fixed in [overrides] (it would be set twice)")
+    _set_once([*(("overrides", n) for n, _ in base),
+               *(("parameters", n) for n, _ in parameters)], source)
     if mode == "list" and parameters:
         lengths = {n: len(v) for n, v in parameters}
         if len(set(lengths.values())) > 1:
@@ -277,6 +275,34 @@ def spec_from_mapping(data: Any, *, base_dir: str | Path = ".", source: str = "<
 
 
 # -- helpers ---------------------------------------------------------------------------------
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:  # no permission, not UTF-8 text, ...
+        raise SweepSpecError(str(path), "<file>", "a readable UTF-8 text file",
+                             f"{type(exc).__name__}: {exc}") from None
+
+
+def _set_once(names: Sequence[tuple[str, str]], source: str) -> None:
+    """Refuse a variable set twice: the same name (a quoted "a.x" and a dotted a.x flatten
+    alike), or a bare ``x`` (every component's x, as ``-p x=...``) beside a ``c.x``."""
+    exact: dict[str, str] = {}
+    bare: dict[str, str] = {}  # variable -> where a bare name sets it
+    dotted: dict[str, str] = {}  # variable -> where a first component.variable sets it
+    for table, name in names:
+        where = f"{table}.{name}"
+        _, dot, variable = name.partition(".")
+        other = exact.get(name) or (bare.get(variable) if dot else dotted.get(name))
+        if other:
+            raise SweepSpecError(source, where, f"each variable set once (it is also set "
+                                 f"by {other})")
+        exact[name] = where
+        if dot:
+            dotted.setdefault(variable, where)
+        else:
+            bare[name] = where
+
+
 def _read_yaml(path: Path) -> Any:
     try:
         import yaml
@@ -284,7 +310,7 @@ def _read_yaml(path: Path) -> Any:
         raise SweepSpecError(str(path), "<file>", "a .toml file (reading YAML needs PyYAML, "
                              "which is not installed)") from None
     try:
-        return yaml.safe_load(path.read_text(encoding="utf-8"))
+        return yaml.safe_load(_read_text(path))
     except yaml.YAMLError as exc:
         raise SweepSpecError(str(path), "<file>", f"valid YAML ({exc})") from None
 
@@ -361,8 +387,10 @@ def _range(table: Mapping[str, Any], key: str, source: str) -> tuple[Value, ...]
         raise SweepSpecError(source, f"{key}.scale", '"linear" or "log"', scale)
     if has_num:
         num = table["num"]
-        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-            raise SweepSpecError(source, f"{key}.num", "an integer >= 1", num)
+        # Capped as step is: a typo of num must not plan a million scans.
+        if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= _MAX_VALUES:
+            raise SweepSpecError(source, f"{key}.num", f"an integer from 1 to {_MAX_VALUES}",
+                                 num)
         if scale == "log":
             if start <= 0 or stop <= 0:
                 raise SweepSpecError(source, key, 'start > 0 and stop > 0 with scale = "log"',
@@ -380,9 +408,9 @@ def _range(table: Mapping[str, Any], key: str, source: str) -> tuple[Value, ...]
             raise SweepSpecError(source, f"{key}.step", "a finite non-zero number that "
                                  "goes from start towards stop", step)
         count = math.floor((stop - start) / step * (1 + 1e-12) + 1e-9) + 1
-        if count > 100_000:
-            raise SweepSpecError(source, f"{key}.step", "a step that gives at most 100000 "
-                                 "values", step)
+        if count > _MAX_VALUES:
+            raise SweepSpecError(source, f"{key}.step", f"a step that gives at most "
+                                 f"{_MAX_VALUES} values", step)
         grid = start + step * np.arange(count)
     integral = all(isinstance(table[k], int) and not isinstance(table[k], bool)
                    for k in ("start", "stop", "step") if k in table) and has_step

@@ -88,8 +88,9 @@ def run_point(point: Point, folder: str | Path) -> PointResult:
     PointResult
         Never raises for a failing scan; the failure is in the result.
     """
-    # Tiny matrices: threaded BLAS only adds contention when every core runs a scan.
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # No display for the figures (matplotlib reads this when it is first imported). The
+    # BLAS thread count cannot be set here: numpy is loaded by now (in a Dask worker by
+    # distributed itself); open_client gives its workers OPENBLAS_NUM_THREADS=1 at spawn.
     os.environ.setdefault("MPLBACKEND", "Agg")
     from cosim_master.observers import default_observers
     from cosim_master.runner import run_scenario

@@ -99,6 +99,9 @@ BAD = [
     ("duplicate", GOOD + GOOD[GOOD.index("[[input]]"):GOOD.index("[[output]]")],
      r"\[\[input\]\] entry 2 \(signal 'p_x'\): signal 'p_x' is already mapped by "
      r"\[\[input\]\] entry 1"),
+    ("same channel twice", GOOD.replace('channel = "Dev1/ao0"', 'channel = "dev1/AI0"'),
+     r"\[\[output\]\] entry 1 \(signal 'u_z'\): channel 'dev1/AI0' is already used by "
+     r"\[\[input\]\] entry 1 \(signal 'p_x'\)"),
     ("bad safe", GOOD.replace("safe = -5000.0", 'safe = "retract"'),
      r"\[\[output\]\] entry 1 \(signal 'u_z'\): 'safe' must be \"hold\" or a number in V"),
     ("safe out of range", GOOD.replace("safe = -5000.0", "safe = -6000.0"),

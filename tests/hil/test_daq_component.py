@@ -225,6 +225,16 @@ def test_stop_policy_ends_the_run_in_the_safe_state(tmp_path: Path) -> None:
     assert daq.safe_state == {"reached": True, "outputs": {"u": -1.0, "retract": 5.0}}
 
 
+def test_misses_in_the_warm_up_do_not_count_towards_the_stop(tmp_path: Path) -> None:
+    # Misses from step 8 on, warm-up 10 steps: at step 10's read the run is 3 long, but
+    # only one of those misses is after the warm-up; the third after it is at step 12.
+    driver = FakeDriver(miss_from=8)
+    daq = DaqComponent("plant", driver, H, policy=DeadlinePolicy(stop_after=3, warmup=10))
+    status, _ = run(daq, tmp_path=tmp_path)
+    assert not status.ok and "3 deadline misses in a row" in status.reason
+    assert status.steps == 12
+
+
 def test_continue_policy_only_counts(tmp_path: Path) -> None:
     driver = FakeDriver(miss_from=200)
     status, _ = run(DaqComponent("plant", driver, H), tmp_path=tmp_path)

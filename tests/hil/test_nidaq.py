@@ -19,6 +19,7 @@ nidaqmx = pytest.importorskip("nidaqmx")
 from nidaqmx.constants import (  # noqa: E402
     AcquisitionType,
     Edge,
+    SampleTimingType,
     TerminalConfiguration,
     UnitsPreScaled,
     VoltageUnits,
@@ -131,6 +132,80 @@ def test_safe_state_writes_safe_values_holds_the_rest_then_stops(fake_ni, cmap) 
     driver.close()
     # AI, AO, and the watchdog last: it guards the outputs until the very end.
     assert interp.named("clear_task") == [("handle1",), ("handle2",), ("handle3",)]
+
+
+def test_safe_state_before_the_clock_runs_is_output_on_demand(fake_ni, cmap) -> None:
+    # Opened, never started (or the input clock failed to start): a hardware-timed
+    # output task would never generate the write; it is switched to on-demand first.
+    interp, _ = fake_ni
+    driver = NidaqDriver(cmap, H)
+    driver.open()
+    before = len(interp.calls)
+    safe = driver.safe_state()
+    assert safe == {"reached": True, "outputs": {"u_x": 0.0, "u_y": 0.0, "z_retract": 5.0}}
+    after = [(n, a) for n, a in interp.calls[before:]
+             if n in ("stop_task", "set_timing_attribute_int32", "start_task",
+                      "write_analog_f64")]
+    assert [n for n, _ in after] == ["stop_task", "set_timing_attribute_int32", "start_task",
+                                     "write_analog_f64", "stop_task"]
+    assert after[1][1] == ("handle2", 0x1347, SampleTimingType.ON_DEMAND.value)
+    assert after[2][1] == ("handle2",)  # the AO task (handle 2) started on demand
+    np.testing.assert_array_equal(after[3][1][-1], [0.0, 0.0, 5.0])
+
+
+def test_a_failed_safe_state_lets_the_watchdog_expire_before_clearing_it(
+        fake_ni, cmap, monkeypatch) -> None:
+    interp, _ = fake_ni
+    driver = NidaqDriver(cmap, H)
+    driver.open()
+    driver.start()
+
+    def broken(*args):
+        raise RuntimeError("device gone")
+
+    interp.write_analog_f64 = broken
+    assert driver.safe_state()["reached"] is False
+    monkeypatch.setattr("cosim_master.hil.nidaq.time.sleep",
+                        lambda s: interp.calls.append(("sleep", (s,))))
+    driver.close()
+    tail = [(n, a) for n, a in interp.calls if n in ("sleep", "clear_task", "reset_timer")]
+    # The watchdog (handle 3) is cleared only after a sleep past its 50 ms timeout.
+    assert [n for n, _ in tail] == ["clear_task", "clear_task", "sleep", "clear_task"]
+    assert tail[2][1][0] >= 0.05 and tail[3][1] == ("handle3",)
+    assert driver.report()["watchdog_left_to_expire"] is True
+
+
+def test_a_safe_state_reached_clears_the_watchdog_at_once(fake_ni, cmap, monkeypatch) -> None:
+    interp, _ = fake_ni
+    driver = NidaqDriver(cmap, H)
+    driver.open()
+    driver.start()
+    assert driver.safe_state()["reached"]
+    monkeypatch.setattr("cosim_master.hil.nidaq.time.sleep",
+                        lambda s: interp.calls.append(("sleep", (s,))))
+    driver.close()
+    assert interp.named("sleep") == []
+    assert driver.report()["watchdog_left_to_expire"] is False
+
+
+def test_without_outputs_a_step_writes_nothing(fake_ni) -> None:
+    # A map without [[output]] (or whose only output the hardware's Z loop took over).
+    interp, _ = fake_ni
+    only_inputs = parse_channel_map('[[input]]\nsignal = "e_z"\nchannel = "Dev1/ai0"\n'
+                                    'range = [-1, 1]\nunit = "nm"\nscale = 100.0\n',
+                                    "in.toml")
+    driver = NidaqDriver(only_inputs, H)
+    driver.open()
+    driver.start()
+    out = np.zeros(1)
+    interp.sample = np.array([0.25])
+    for k in range(3):
+        driver.pacer(k)
+        driver.read(out)
+        driver.write(np.zeros(0))
+    assert out[0] == 0.25 and interp.named("write_analog_f64") == []
+    assert driver.safe_state()["reached"]
+    driver.close()
 
 
 def test_truth_channels_are_refused() -> None:

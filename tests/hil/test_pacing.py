@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -22,7 +21,7 @@ class TestTimingStats:
         for v in values.tolist():
             stats.add_lateness(v)
         for q in (50, 90, 99, 99.9, 100):
-            # numpy's "higher" method is the rank ceil(q n / 100), as documented.
+            # numpy's "inverted_cdf" method is the rank ceil(q n / 100), as documented.
             truth = float(np.percentile(values, q, method="inverted_cdf"))
             assert stats.percentile(q) == pytest.approx(truth, abs=1.01e-7), q
         summary = stats.summary("lateness")
@@ -83,7 +82,8 @@ class TestWallClockPacer:
         # The missed steps ran back to back: all of them late, the schedule unmoved.
         assert pacer.late_steps >= 9 and pacer.skipped_periods == 0
         assert len(origins) == 1
-        assert pacer.report()["late_steps"] == pacer.late_steps
+        # The steps late by more than the deadline (one period), as the test saw them.
+        assert pacer.report()["late_steps"] == sum(late > period for late in lateness)
 
     def test_by_default_a_stall_skips_the_missed_periods_like_a_sample_clock(self) -> None:
         period = 2e-3
@@ -128,13 +128,28 @@ class TestExternalClockPacer:
 
     def test_lateness_is_the_overrun_past_one_period(self) -> None:
         period = 2e-3
+        sleeps = [0.0, 1.5 * period, 1.5 * period, 0.25 * period, 2.0 * period]
 
         def wait() -> bool:
-            time.sleep(period)
+            time.sleep(sleeps[len(before) - 1])
             return False
 
         pacer = ExternalClockPacer(wait, period)
-        for k in range(5):
+        before, after, lateness = [], [], []
+        for k in range(len(sleeps)):
+            before.append(time.perf_counter())
             pacer(k)
-        assert pacer.last_lateness >= 0.0
-        assert math.isfinite(pacer.achieved_rate())
+            after.append(time.perf_counter())
+            lateness.append(pacer.last_lateness)
+        assert lateness[0] == 0.0  # no previous wake-up to measure from
+        for k in range(1, len(sleeps)):
+            # The wake-ups lie between the test's own clock reads around each call.
+            low = max(0.0, before[k] - after[k - 1] - period)
+            high = max(0.0, after[k] - before[k - 1] - period)
+            assert low - 1e-9 <= lateness[k] <= high + 1e-9, k
+            # A wait of 1.5 (2) periods comes back at least 0.5 (1) period late.
+            assert lateness[k] >= sleeps[k] - period - 1e-9, k
+        # The first and the last wake-up, bracketed the same way.
+        steps = len(sleeps) - 1
+        assert steps / (after[-1] - before[0]) <= pacer.achieved_rate() <= \
+            steps / (before[-1] - after[0])

@@ -89,7 +89,8 @@ def test_ideal_virtual_daq_reproduces_cosim_run(scenario1: Path, tmp_path: Path)
     assert len(hil["time"]) == len(ref["time"]) == 20001
     np.testing.assert_array_equal(hil["time"], ref["time"])
     for name in ("e_z", "eps"):
-        assert _rms_rel(hil[name], ref[name]) < 0.01, name
+        # The same arithmetic: agreement to rounding (a one-sample shift of eps: 1.7e-5).
+        assert _rms_rel(hil[name], ref[name]) < 1e-12, name
     summary = json.loads((tmp_path / "hil" / "summary.json").read_text())
     assert summary["ok"] and summary["steps"] == 20000
     assert summary["timing"]["paced_steps"] == 20001
@@ -299,6 +300,12 @@ class TestCommandLine:
                      "--noise", "0.001"]) == 2
         assert "--noise, --latency: only for the virtual DAQ (--daq sim)" in \
             capsys.readouterr().err
+
+    def test_an_unknown_plant_models_scenario_is_refused_up_front(self, scenario1: Path,
+                                                                  capsys: Any) -> None:
+        assert main(["hil", str(scenario1), "--sim-plant", "models:foo"]) == 2
+        assert "--sim-plant models:foo: plant_models scenario must be one of scenario_one, " \
+            "scenario_two, raster_comparison, not 'foo'" in capsys.readouterr().err
 
     def test_nidaqmx_needs_a_channel_map(self, scenario1: Path, capsys: Any) -> None:
         assert main(["hil", str(scenario1), "--daq", "nidaqmx"]) == 2

@@ -4,14 +4,20 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import threading
 import time
+from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+from cosim_master.hil import sim_process
 from cosim_master.hil.channels import default_channel_map
 from cosim_master.hil.driver import DaqError
+from cosim_master.hil.exchange import CMD, SAMPLE, Exchange
 from cosim_master.hil.sim import SimDaq, SimOptions
 from cosim_master.hil.sim_plant import ModelPlantSource, make_plant
 
@@ -56,16 +62,24 @@ def test_late_commands_are_counted_by_the_daq(daq: SimDaq) -> None:
     sample = np.zeros(len(daq.channel_map.inputs))
     u = np.zeros(len(daq.written))
     runs = []
+    # The test's own clock brackets each write against its deadline (the schedule's
+    # origin after pacer(k): it moves when the pacer skips periods).
+    surely_late = maybe_late = 0
     for k in range(30):
         daq.pacer(k)
+        due = daq.pacer.origin + k * daq.period + daq.deadline
         daq.read(sample)
         if k == 5:
             time.sleep(10 * H)  # the command of step 5 misses its sample instant
+        before = time.perf_counter()
         daq.write(u)
+        after = time.perf_counter()
+        surely_late += before > due
+        maybe_late += after > due
         runs.append(daq.consecutive_misses)
     daq.read(sample)  # the DAQ has processed every command now
-    assert daq.deadline_misses >= 1
-    assert daq.deadline_misses == daq.report()["deadline_misses"]
+    assert surely_late >= 1
+    assert surely_late <= daq.deadline_misses <= maybe_late
     assert max(runs) >= 1
 
 
@@ -77,6 +91,84 @@ def test_safe_state_retracts_z_and_holds_xy(daq: SimDaq) -> None:
     safe = daq.safe_state()
     assert safe == {"reached": True, "outputs": {"u_x": 1.25, "u_y": -0.75, "u_z": -5000.0}}
     assert daq.safe_state() is safe  # idempotent
+
+
+def test_the_last_command_does_not_undo_the_safe_state() -> None:
+    # spin=0: the process sleeps in the futex, so the command written just before the
+    # safe request is still unprocessed when the request arrives (as at the end of every
+    # run: the master writes, then ends).
+    for _ in range(5):
+        d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource(), spin=0.0))
+        d.open()
+        try:
+            d.start()
+            sample = np.zeros(len(d.channel_map.inputs))
+            d.read(sample)
+            d.write(np.array([1.25, -0.75, 300.0]))
+            safe = d.safe_state()
+            d.write(np.array([0.5, 0.5, 200.0]))  # ignored: the outputs stay safe
+            d.read(sample)
+        finally:
+            d.close()
+        assert safe["outputs"] == {"u_x": 1.25, "u_y": -0.75, "u_z": -5000.0}
+        # What the DAC registers hold when the process ends, not just what it replied.
+        assert d.report()["process"]["registers"] == safe["outputs"]
+
+
+def test_after_a_start_timeout_safe_state_and_close_still_answer() -> None:
+    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource()))
+    d.open()
+    try:
+        # Building the plant takes longer than this: the "started" answer comes late.
+        d.options = replace(d.options, start_timeout=1e-3)
+        with pytest.raises(DaqError, match="did not answer 'started'"):
+            d.start()
+        safe = d.safe_state()
+        t0 = time.perf_counter()
+    finally:
+        d.close()
+    assert safe["reached"], safe
+    assert safe["outputs"]["u_z"] == -5000.0
+    assert time.perf_counter() - t0 < 5.0  # answered, not killed after a timeout
+    assert d.report()["process"]["exit_code"] == 0
+
+
+def test_a_plant_failing_mid_run_sends_its_message() -> None:
+    # The step loop of the process, in this process: a plant that raises at step 3.
+    class Daq:
+        steps = 0
+
+        def step(self, command: list[float], late: bool, sample: np.ndarray) -> None:
+            if self.steps == 3:
+                raise RuntimeError("solver diverged")
+            self.steps += 1
+
+    class Pipe:
+        def __init__(self) -> None:
+            self.sent: list[tuple[str, str]] = []
+
+        def send(self, message: tuple[str, str]) -> None:
+            self.sent.append(message)
+
+    ex = Exchange.create_unlinked(1, 1)
+    try:
+        pipe, daq = Pipe(), Daq()
+
+        def master() -> None:  # publishes each command once the previous sample is out
+            for k in range(1, 5):
+                while ex.header[SAMPLE] != k and not pipe.sent:
+                    time.sleep(1e-4)
+                ex.header[CMD] = k
+
+        feeder = threading.Thread(target=master, daemon=True)
+        ex.header[SAMPLE] = 1
+        feeder.start()
+        sim_process._run(pipe, ex, daq, os.getppid(), 0.0)  # type: ignore[arg-type]
+        feeder.join(5)
+    finally:
+        ex.close()
+    assert pipe.sent[-1][0] == "error"
+    assert "the plant failed at step 3: RuntimeError: solver diverged" in pipe.sent[-1][1]
 
 
 def test_a_killed_process_is_reported_not_waited_for(daq: SimDaq) -> None:
@@ -105,6 +197,36 @@ def test_a_bad_plant_fails_at_start_with_its_message() -> None:
     finally:
         d.close()
     assert d.report()["process"]["exit_code"] == 0
+
+
+def test_the_shared_block_has_no_name_while_the_process_starts(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # A master killed while the child imports (up to start_timeout) must leak nothing.
+    before = _shm_files()
+    names_during_spawn: list[set[str]] = []
+    real_popen = subprocess.Popen
+
+    def popen(*args: Any, **kwargs: Any) -> Any:
+        names_during_spawn.append(_shm_files() - before)
+        return real_popen(*args, **kwargs)
+
+    monkeypatch.setattr(subprocess, "Popen", popen)
+    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource()))
+    d.open()
+    d.close()
+    assert names_during_spawn == [set()]
+
+
+def test_a_failed_spawn_leaks_no_descriptor(monkeypatch: pytest.MonkeyPatch) -> None:
+    def fail(*args: Any, **kwargs: Any) -> Any:
+        raise OSError("no interpreter")
+
+    monkeypatch.setattr(subprocess, "Popen", fail)
+    fds = set(os.listdir("/proc/self/fd"))
+    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource()))
+    with pytest.raises(OSError, match="no interpreter"):
+        d.open()
+    assert set(os.listdir("/proc/self/fd")) <= fds
 
 
 def test_options_are_checked() -> None:

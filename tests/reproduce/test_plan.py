@@ -12,6 +12,7 @@ from cosim_master.reproduce.plan import (
     eps_max_for,
     make_plan,
 )
+from cosim_master.sweep.executor import FollowUpError
 from cosim_master.sweep.task import PointResult
 from plant_models.scan_patterns import SinusoidalRaster, Spiral, TriangularRaster
 from plant_models.stability import xy_stability_limit
@@ -81,7 +82,7 @@ def test_follow_up_is_the_fixed_rate_scan_of_equal_duration(tmp_path: Path) -> N
     plan = make_plan(config, BUILD, ["sim1_4", "sim2_4"])
     by_label = {p.label: p for p in plan.points}
     nominal = by_label["s1_start:eps_hat0=0.02"]
-    summary = {"scan_duration_s": 65.39, "run": {"tau_end": 0.995}}
+    summary = {"scan_complete": True, "scan_duration_s": 65.39, "run": {"tau_end": 0.995}}
     ok = PointResult(nominal.key, "ok", "scan complete", "", tmp_path, 1.0, summary)
     (fixed,) = plan.follow_up(nominal, ok)
     assert fixed.ssp == BUILD / "scenario1_fixed.ssp"
@@ -95,9 +96,31 @@ def test_follow_up_is_the_fixed_rate_scan_of_equal_duration(tmp_path: Path) -> N
     assert plan.follow_up(other, ok) == []
     spiral = by_label["s2_start:eps_hat0=0.02"]
     (fixed2,) = plan.follow_up(spiral, PointResult(spiral.key, "ok", "", "", tmp_path, 1.0,
-                                                   {"scan_duration_s": 43.09,
+                                                   {"scan_complete": True,
+                                                    "scan_duration_s": 43.09,
                                                     "run": {"tau_end": 1.0}}))
     assert dict(fixed2.overrides)["adapter.eps_fixed"] == pytest.approx(1.0 / 43.09, rel=1e-5)
+
+
+@pytest.mark.parametrize(("summary", "match"), [
+    ({"scan_complete": False, "scan_duration_s": 40.0, "run": {"tau_end": 0.995}},
+     "its scan did not complete"),
+    ({"scan_complete": True, "scan_duration_s": None, "run": {"tau_end": 0.995}},
+     "its summary lacks a positive scan_duration_s and run.tau_end"),
+    ({"scan_complete": True, "scan_duration_s": 65.39, "run": {}},
+     "its summary lacks a positive scan_duration_s and run.tau_end"),
+    ({"scan_complete": True, "scan_duration_s": 1.0, "run": {"tau_end": 0.995}},
+     "eps_fixed = 0.995 is at or above eps_bar"),
+], ids=["incomplete", "no duration", "no tau_end", "unsafe rate"])
+def test_a_follow_up_that_cannot_be_made_says_why_and_where_it_belongs(
+        tmp_path: Path, summary: dict, match: str) -> None:
+    plan = make_plan(ReproduceConfig.full(), BUILD, ["sim1_4"])
+    nominal = {p.label: p for p in plan.points}["s1_start:eps_hat0=0.02"]
+    ok = PointResult(nominal.key, "ok", "stop time", "", tmp_path, 1.0, summary)
+    with pytest.raises(FollowUpError, match=r"^s1_fixed: no fixed-rate scan of equal "
+                       r"duration to s1_start:eps_hat0=0\.02: " + match) as caught:
+        plan.follow_up(nominal, ok)
+    assert caught.value.meta == {"family": "s1_fixed"}
 
 
 def test_eps_max_is_ninety_percent_rounded_down() -> None:

@@ -95,6 +95,8 @@ def test_adaptive_error_spread_is_well_below_the_fixed_rate_one(runs: dict) -> N
     adaptive = runs[f"s1_start:eps_hat0={QUICK.nominal_start}"]
     (fixed,) = [row for label, row in runs.items() if label.startswith("s1_fixed:")]
     duration = float(adaptive["scan_duration_s"])
+    # A sanity check of the plan, not a claim: eps_fixed = tau_end / duration makes the
+    # durations equal by construction (it catches a fixed-rate run of the wrong point).
     assert float(fixed["scan_duration_s"]) == pytest.approx(duration, rel=0.01)
     start = T_L + 2 * math.pi / 210  # where the optimiser switches on
     spread = {}

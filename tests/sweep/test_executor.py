@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim_master.sweep.executor import find_finished, run_points
+from cosim_master.sweep.executor import FollowUpError, find_finished, run_points
 from cosim_master.sweep.points import Point
 from cosim_master.sweep.task import PointResult, write_point_file
 
@@ -47,3 +47,24 @@ def test_unfinished_and_lost_points_need_a_client(tmp_path: Path) -> None:
     # Another point's folder is never taken for this one.
     other = Point(ssp=tmp_path / "s.ssp", overrides=(("a", 4),))
     assert find_finished(other, tmp_path) is None
+
+
+def test_a_failing_follow_up_is_recorded_and_the_others_still_run(tmp_path: Path) -> None:
+    a = Point(ssp=tmp_path / "s.ssp", overrides=(("a", 5),), label="a", meta={"family": "f"})
+    b = Point(ssp=tmp_path / "s.ssp", overrides=(("a", 6),), label="b", meta={"family": "f"})
+    finished(tmp_path, a)
+    finished(tmp_path, b)
+
+    def follow_up(point: Point, result: PointResult) -> list[Point]:
+        if point.label == "a":
+            raise FollowUpError("no usable duration", {"family": "g"})
+        return []
+
+    lines: list[str] = []
+    done = run_points([a, b], tmp_path, None, follow_up=follow_up, log=lines.append)
+    assert done[a.key][1].ok and done[b.key][1].ok  # b's follow-up still ran
+    point, failed = done[f"{a.key}-follow-up"]
+    assert failed.status == "error" and not failed.ok
+    assert failed.error == "FollowUpError: no usable duration"
+    assert point.label == "follow-up of a" and point.meta["family"] == "g"
+    assert any("follow-up of a: follow-up failed" in line for line in lines)

@@ -125,7 +125,9 @@ BAD = [
     ('ssp = "scene.ssp"\n[parameters]\n"adapter.a" = {start = 1, stop = 2}\n',
      "parameters.adapter.a", "exactly one of num and step"),
     ('ssp = "scene.ssp"\n[parameters]\n"adapter.a" = {start = 1, stop = 2, num = 0}\n',
-     "parameters.adapter.a.num", "an integer >= 1"),
+     "parameters.adapter.a.num", "an integer from 1 to 100000"),
+    ('ssp = "scene.ssp"\n[parameters]\n"adapter.a" = {start = 1, stop = 2, num = 1000000}\n',
+     "parameters.adapter.a.num", "an integer from 1 to 100000"),
     ('ssp = "scene.ssp"\n[parameters]\n"adapter.a" = {start = 1, stop = 2, step = -1}\n',
      "parameters.adapter.a.step", "goes from start towards stop"),
     ('ssp = "scene.ssp"\n[parameters]\n"adapter.a" = {start = 0, stop = 2, num = 3, '
@@ -135,7 +137,15 @@ BAD = [
     ('ssp = "scene.ssp"\nmode = "list"\n[parameters]\na = [1, 2]\nb = [1]\n', "parameters",
      "equal length"),
     ('ssp = "scene.ssp"\n[overrides]\na = 1\n[parameters]\na = [1, 2]\n', "parameters.a",
-     "set twice"),
+     "each variable set once (it is also set by overrides.a)"),
+    # A quoted "c.a" and a dotted c.a are one variable once flattened.
+    ('ssp = "scene.ssp"\n[parameters]\n"c.a" = [1, 2]\nc.a = [3, 4]\n', "parameters.c.a",
+     "each variable set once (it is also set by parameters.c.a)"),
+    # A bare a sets every component's a, c.a among them.
+    ('ssp = "scene.ssp"\n[overrides]\na = 1\n[parameters]\nc.a = [1, 2]\n', "parameters.c.a",
+     "each variable set once (it is also set by overrides.a)"),
+    ('ssp = "scene.ssp"\n[overrides]\nc.a = 1\n[parameters]\na = [1, 2]\n', "parameters.a",
+     "each variable set once (it is also set by overrides.c.a)"),
     ('ssp = "scene.ssp"\n[overrides]\n"adapter.a" = [1]\n', "overrides.adapter.a",
      "a number, a boolean or a string"),
     ('ssp = "scene.ssp"\ncollect = []\n', "collect", "a non-empty list"),
@@ -174,3 +184,17 @@ def test_missing_file_and_wrong_suffix(tmp_path: Path) -> None:
     with pytest.raises(SweepSpecError, match=r"spec\.json: key '<file>': expected a file "
                        r"ending in \.toml"):
         load_spec(other)
+
+
+def test_a_file_that_is_not_utf8_text_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "latin1.toml"
+    path.write_bytes('name = "caf\u00e9"\n'.encode("latin-1"))
+    with pytest.raises(SweepSpecError, match=r"latin1\.toml: key '<file>': expected a "
+                       r"readable UTF-8 text file, got .UnicodeDecodeError: 'utf-8' codec"):
+        load_spec(path)
+
+
+def test_components_may_each_set_their_own_variable(tmp_path: Path, ssp: Path) -> None:
+    spec = load_spec(write(tmp_path, 'ssp = "scene.ssp"\n[overrides]\nb.a = 1\n'
+                                     '[parameters]\nc.a = [1, 2]\n'))
+    assert spec.overrides == (("b.a", 1),) and spec.parameters == (("c.a", (1, 2)),)

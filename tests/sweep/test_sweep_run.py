@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 import textwrap
 import tomllib
 from pathlib import Path
@@ -134,6 +135,43 @@ def test_command_reports_a_bad_spec_with_exit_code_2(tmp_path: Path,
     assert args.func(args) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"cosim sweep: error: {path}: key 'ssp': expected an existing .ssp")
+
+
+def test_zero_workers_is_a_usage_error(capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        parser().parse_args(["sweep", "spec.toml", "--workers", "0"])
+    assert exit_.value.code == 2
+    assert "argument --workers: must be >= 1 worker process, not 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("address", "code", "says"), [
+    ("tcp://127.0.0.1:1", 1, "cannot reach the scheduler: Timed out trying to connect"),
+    ("nowhere", 2, "missing port number"),
+], ids=["unreachable", "malformed"])
+def test_a_scheduler_that_cannot_be_used_is_one_line_not_a_traceback(
+        spec_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture, address: str,
+        code: int, says: str) -> None:
+    import dask
+
+    args = parser().parse_args(["sweep", str(spec_file), "--output-dir", str(tmp_path / "o"),
+                                "--scheduler", address, "--quiet"])
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        assert args.func(args) == code
+    err = capsys.readouterr().err
+    assert err.startswith(f"cosim sweep: error: --scheduler {address}: ") and says in err
+    assert err.count("\n") == 1
+
+
+def test_without_dask_the_error_says_how_to_get_it(spec_file: Path, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch,
+                                                   capsys: pytest.CaptureFixture) -> None:
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed fails
+    args = parser().parse_args(["sweep", str(spec_file), "--output-dir", str(tmp_path / "o"),
+                                "--quiet"])
+    assert args.func(args) == 1
+    assert capsys.readouterr().err == ("cosim sweep: error: cosim sweep and cosim reproduce "
+                                       "need dask.distributed: pip install "
+                                       "'afm-es-cosim[sweep]'\n")
 
 
 def _write(tmp_path: Path, text: str) -> Path:
