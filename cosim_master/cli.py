@@ -57,9 +57,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         step_size=args.step_size, stop_time=args.stop_time, scans=args.scans,
         tau_step=args.tau_step, record_every=args.record_every, record=args.record,
         mode=args.algorithm, images=not args.no_images, quiet=args.quiet)
-    if not args.quiet:
-        print(f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
-              f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in {out_dir}")
+    line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
+            f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in {out_dir}")
+    if not status.ok:
+        print(line, file=sys.stderr)  # a failure is reported even with --quiet
+    elif not args.quiet:
+        print(line)
     return 0 if status.ok else 1
 
 
@@ -149,8 +152,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ScenarioError, ComponentError) as exc:
         print(f"cosim {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except FileNotFoundError as exc:
-        print(f"cosim {args.command}: error: {exc}", file=sys.stderr)
+    except OSError as exc:  # a missing file, an output folder under a file, no permission
+        what = f"{exc.filename}: {exc.strerror}" if exc.filename is not None else str(exc)
+        print(f"cosim {args.command}: error: {what}", file=sys.stderr)
         return 2
 
 

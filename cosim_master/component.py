@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Component", "VariableInfo"]
+__all__ = ["Component", "VariableInfo", "variables_of"]
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,17 @@ class VariableInfo:
     unit: str | None = None
     start: str | None = None
     description: str = ""
+
+
+def variables_of(model_description: Any) -> dict[str, VariableInfo]:
+    """The variables of an fmpy model description by name; a unit may come from the type."""
+    out: dict[str, VariableInfo] = {}
+    for v in model_description.modelVariables:
+        unit = v.unit if v.unit is not None else getattr(v.declaredType, "unit", None)
+        out[v.name] = VariableInfo(name=v.name, value_reference=v.valueReference, type=v.type,
+                                   causality=v.causality, variability=v.variability,
+                                   unit=unit, start=v.start, description=v.description or "")
+    return out
 
 
 @runtime_checkable

@@ -73,7 +73,9 @@ class Execution:
         self.step_size = options.step_size if options.step_size is not None else exp.step_size
         self.stop_time = options.stop_time
         self.file_stop_time = exp.stop_time
-        if options.tau_step is None and (self.step_size is None or self.step_size <= 0):
+        if options.step_size is not None and not options.step_size > 0:
+            raise ScenarioError(f"--step-size must be > 0, not {options.step_size}")
+        if options.tau_step is None and self.step_size is None:
             raise ScenarioError(f"{scenario.path.name}: no communication step size: the SSD "
                                 "has none (osp:FixedStepAlgorithm baseStepSize) and none was "
                                 "given (--step-size)")
@@ -81,12 +83,33 @@ class Execution:
             raise ScenarioError(f"--record-every must be >= 1, not {options.record_every}")
         if options.scans < 0:
             raise ScenarioError(f"--scans must be >= 0, not {options.scans}")
+        if options.scans == 0 and self.stop_time is None:
+            raise ScenarioError("--scans 0 runs until the stop time: give --stop-time")
+        if self.stop_time is None and self.file_stop_time is None and \
+                "tau_end" not in scenario.signals:
+            raise ScenarioError(f"{scenario.name}: cannot tell when the run ends: no scan "
+                                "length (tau_end signal) and no stop time")
         deps = {name: c.output_dependencies() for name, c in self.components.items()}
         self.plan: StepPlan = plan_steps(list(self.components), deps, scenario.connections,
                                          options.mode)
         self._layout_bus()
+        # Refused here, not in the loop: the observers have not started yet.
+        if options.tau_step is not None:
+            self._check_tau_step()
+        self._progress: tuple[int, float, float] = (0, self.t0, math.nan)
         self._initialized = False
         self._ended = False
+
+    def _check_tau_step(self) -> None:
+        tau_step = self.options.tau_step
+        if not tau_step > 0:
+            raise ScenarioError(f"--tau-step must be positive, not {tau_step}")
+        if self._role_slot("eps") is None:
+            raise ScenarioError("tau-uniform stepping needs an eps signal")
+        for name, c in self.components.items():
+            if not c.can_handle_variable_step:
+                raise ScenarioError(f"tau-uniform stepping: component {name!r} cannot "
+                                    "handle a variable communication step size")
 
     # -- layout ------------------------------------------------------------------------------
     def _layout_bus(self) -> None:
@@ -108,7 +131,7 @@ class Execution:
             ref = sc.signals.get(role)
             if ref is not None and self._is_output(ref):
                 self.record_refs.append((role, ref))
-        for text in self.options.record:
+        for text in dict.fromkeys(self.options.record):  # a repeated --record: one column
             comp, _, var = text.partition(".")
             ref = SignalRef(comp, var)
             if comp not in self.components or var not in self.components[comp].variables:
@@ -181,7 +204,7 @@ class Execution:
         if "eps_max" not in scan or "eps_bar" not in scan:
             return
         eps_max, eps_bar = float(scan["eps_max"]), float(scan["eps_bar"])
-        if eps_max >= eps_bar:
+        if not eps_max < eps_bar:  # NaN is refused too
             sig = self.scenario.signals
             raise ScenarioError(
                 f"{self.scenario.name}: {sig['eps_max']} = {eps_max:.6g} is not below the "
@@ -194,7 +217,8 @@ class Execution:
         units = ["s"] + [self.components[r.component].variables[r.variable].unit or ""
                          for _, r in self.record_refs]
         scans = self.options.scans
-        tau_end = float(scan.get("tau_end", math.nan)) * max(scans, 1)
+        # --scans 0 runs to the stop time: the scan length does not say where the run ends.
+        tau_end = float(scan.get("tau_end", math.nan)) * scans if scans else math.nan
         return RunInfo(
             scenario=self.scenario.name, output_dir=self.output_dir, names=tuple(names),
             units=tuple(units),
@@ -212,13 +236,16 @@ class Execution:
             on_start: Callable[[RunInfo], None] | None = None) -> RunStatus:
         """Set up, initialise and step until the scan ends; always ends the components.
 
-        A failure while setting up or stepping gives a failed status (never an
-        exception); every observer is finished either way, so what was recorded
-        stays on disk and ``summary.json`` says how the run ended.
+        A component failure while setting up, or any failure while stepping, gives a
+        failed status (never an exception); every observer is finished either way, so
+        what was recorded stays on disk and ``summary.json`` says how the run ended. A
+        refusal before the observers start (a scenario error, such as ``eps_max`` not
+        below ``eps_bar``, or ``on_start`` raising) is raised and writes nothing.
         """
         wall0 = time.perf_counter()
         notifier = _Notifier(observers)
         info: RunInfo | None = None
+        started = False
         restore = self._catch_interrupts()
         try:
             try:
@@ -236,6 +263,7 @@ class Execution:
                     if on_start is not None:
                         on_start(info)
                     notifier.call("simulation_initialized", info)
+                    started = True
             k, t, tau, reason = self._loop(notifier, info)
             status = RunStatus(ok=True, reason=reason, steps=k, t_end=t, tau_end=tau,
                                wall_time_s=time.perf_counter() - wall0, error=None)
@@ -250,10 +278,22 @@ class Execution:
                                wall_time_s=time.perf_counter() - wall0,
                                error={"component": None, "variable": None, "t": t,
                                       "tau": tau, "message": "interrupted by the user"})
+        except Exception as exc:
+            if not started:
+                raise  # refused before the observers started: nothing to finish
+            # Observers are running: whatever failed, they finish and the summary says so.
+            k, t, tau = self._progress
+            message = str(exc) if isinstance(exc, ScenarioError) else \
+                f"{type(exc).__name__}: {exc}"
+            status = RunStatus(ok=False, reason=message, steps=k, t_end=t, tau_end=tau,
+                               wall_time_s=time.perf_counter() - wall0,
+                               error={"component": None, "variable": None, "t": t,
+                                      "tau": None if math.isnan(tau) else tau,
+                                      "message": message})
         finally:
             restore()
             self.end()
-        if info is not None:
+        if started:
             notifier.call("finished", status)
         return status
 
@@ -278,15 +318,13 @@ class Execution:
         previous = signal.signal(signal.SIGINT, request_stop)
         return lambda: signal.signal(signal.SIGINT, previous)
 
-    _progress: tuple[int, float, float] = (0, 0.0, math.nan)
-
     def _loop(self, notifier: _Notifier, info: RunInfo) -> tuple[int, float, float, str]:
         """The hot path. Returns (steps, t, tau, reason)."""
         comps = self.components
         plan = self.plan
         reads = tuple(comps[c].read_outputs for c in plan.state_only)
         through = tuple((comps[c].write_inputs, comps[c].read_outputs) for c in plan.feedthrough)
-        writes = tuple(comps[c].write_inputs for c in plan.state_only)
+        writes = tuple(comps[c].write_inputs for c in (*plan.state_only, *plan.rewrite))
         steps = tuple(c.do_step for c in comps.values())
         bus = self.bus
         bus_sum = bus.sum
@@ -299,21 +337,12 @@ class Execution:
             tau_stop = math.inf
         t_stop = self.stop_time if self.stop_time is not None else math.inf
         if math.isinf(tau_stop) and math.isinf(t_stop):
-            if self.file_stop_time is None:
+            if self.file_stop_time is None:  # checked in __init__ unless tau_end is NaN
                 raise ScenarioError(f"{self.scenario.name}: cannot tell when the run ends: no "
                                     "scan length (tau_end signal) and no stop time")
             t_stop = self.file_stop_time
         h_fixed = self.step_size
         tau_step = self.options.tau_step
-        if tau_step is not None:
-            if tau_step <= 0:
-                raise ScenarioError(f"--tau-step must be positive, not {tau_step}")
-            if eps_slot is None:
-                raise ScenarioError("tau-uniform stepping needs an eps signal")
-            for name, c in comps.items():
-                if not c.can_handle_variable_step:
-                    raise ScenarioError(f"tau-uniform stepping: component {name!r} cannot "
-                                        "handle a variable communication step size")
         n_stop = (round((t_stop - self.t0) / h_fixed)
                   if tau_step is None and not math.isinf(t_stop) else math.inf)
         rec_every = self.options.record_every
@@ -339,9 +368,9 @@ class Execution:
                     read()
                 for write in writes:
                     write()
+                tau = bus[tau_slot]  # first, so that a failure below reports this tau
                 if not isfinite(bus_sum()):
                     self._raise_non_finite(t)
-                tau = bus[tau_slot]
                 if tau >= tau_stop or (done_slot is not None and bus[done_slot] > 0.5):
                     reason = "scan complete"
                 elif k >= n_stop or (tau_step is not None and t >= t_stop):
@@ -356,12 +385,24 @@ class Execution:
                         row = 0
                 if reason:
                     break
-                h = h_fixed if tau_step is None else tau_step / bus[eps_slot]
+                if tau_step is None:
+                    h = h_fixed
+                else:
+                    eps = bus[eps_slot]
+                    if not eps > 0:
+                        self._raise_bad_eps(eps)
+                    h = tau_step / eps
+                    last = t + h >= t_stop
+                    if last:
+                        h = t_stop - t  # the last step ends on the stop time
                 for do_step in steps:
                     do_step(t, h)
                 k += 1
                 # Integer step count: t = t0 + k h, no accumulated rounding.
-                t = self.t0 + k * h_fixed if tau_step is None else t + h
+                if tau_step is None:
+                    t = self.t0 + k * h_fixed
+                else:
+                    t = t_stop if last else t + h
         finally:
             self._progress = (k, t, tau)
             if row:
@@ -369,10 +410,20 @@ class Execution:
         return k, t, tau, reason
 
     def _raise_non_finite(self, t: float) -> None:
-        bad = np.flatnonzero(~np.isfinite(self.bus))
-        comp, _, var = self.slot_names[int(bad[0])].partition(".")
-        value = self.bus[bad[0]]
-        raise ComponentError(comp, f"output is {value} (not finite)", variable=var, t=t)
+        # Blame the first non-finite output in the order of reading (a NaN spreads
+        # downstream within the communication point), not in bus order.
+        plan = self.plan
+        for comp in (*plan.state_only, *plan.feedthrough):
+            for (c, var), slot in self.slot.items():
+                if c == comp and not math.isfinite(self.bus[slot]):
+                    raise ComponentError(comp, f"output is {self.bus[slot]} (not finite)",
+                                         variable=var, t=t)
+        raise AssertionError("no non-finite output")  # the bus sum was not finite
+
+    def _raise_bad_eps(self, eps: float) -> None:
+        ref = self.scenario.signals["eps"]
+        raise ComponentError(ref.component, f"output is {eps}: tau-uniform stepping "
+                             "(--tau-step) needs eps > 0", variable=ref.variable)
 
     def end(self) -> None:
         """End every component (idempotent)."""

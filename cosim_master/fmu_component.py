@@ -28,7 +28,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
-from .component import VariableInfo
+from .component import VariableInfo, variables_of
 from .errors import ComponentError, ScenarioError
 
 __all__ = ["FmuComponent"]
@@ -47,11 +47,13 @@ _free.argtypes = [ctypes.c_void_p]
 
 # FMU archive -> its extraction, kept for the life of the process: pythonfmu FMUs share
 # sys.modules, so the first one's bundled packages serve later instances and must stay.
-_EXTRACTED: dict[Path, Path] = {}
+# Keyed by size and mtime too, so that an archive rebuilt in place is extracted again.
+_EXTRACTED: dict[tuple[Path, int, int], Path] = {}
 
 
 def _extracted(fmu: Path) -> Path:
-    key = fmu.resolve()
+    stat = fmu.stat()
+    key = (fmu.resolve(), stat.st_size, stat.st_mtime_ns)
     if key not in _EXTRACTED:
         target = Path(tempfile.mkdtemp(prefix=f"cosim_{fmu.stem}_"))
         atexit.register(shutil.rmtree, target, True)
@@ -133,16 +135,7 @@ class FmuComponent:
         if md.fmiVersion != "2.0":
             raise ScenarioError(f"component {name!r}: {self.fmu_path.name} is FMI "
                                 f"{md.fmiVersion}; the master runs FMI 2.0 FMUs")
-        self.variables: dict[str, VariableInfo] = {
-            v.name: VariableInfo(
-                name=v.name, value_reference=v.valueReference, type=v.type,
-                causality=v.causality, variability=v.variability,
-                unit=v.unit if v.unit is not None else (v.declaredType.unit
-                                                        if v.declaredType is not None
-                                                        else None),
-                start=v.start, description=v.description or "")
-            for v in md.modelVariables
-        }
+        self.variables: dict[str, VariableInfo] = variables_of(md)
         self.can_handle_variable_step = bool(md.coSimulation.canHandleVariableCommunicationStepSize)
         self.messages: list[str] = []
         self._unzip_dir: Path | None = None
@@ -151,6 +144,9 @@ class FmuComponent:
         self._callbacks: fmi2CallbackFunctions | None = None
         self._terminated = True
         self._fatal = False
+        # FMI 2 allows fmi2Terminate only once initialised and after no error status.
+        self._initialized = False
+        self._error = False
         self._bus: np.ndarray | None = None
 
     # -- description -------------------------------------------------------------------
@@ -275,6 +271,7 @@ class FmuComponent:
         self._typed_in = [(put[typ], port) for typ, port in self._typed_in_ports]
         self._guard("fmi2EnterInitializationMode", self._fmu.enterInitializationMode)
         self._guard("fmi2ExitInitializationMode", self._fmu.exitInitializationMode)
+        self._initialized = True
 
     # -- hot path ------------------------------------------------------------------------
     def read_outputs(self) -> None:
@@ -327,24 +324,19 @@ class FmuComponent:
                                    lambda g=getter, v=var: g([v.value_reference])[0], name))
         return out
 
-    def get_state(self) -> Any:
-        """An FMU state snapshot (``fmi2GetFMUstate``)."""
-        return self._guard("fmi2GetFMUstate", self._fmu.getFMUstate)
-
-    def set_state(self, state: Any) -> None:
-        """Restore a snapshot from :meth:`get_state`."""
-        self._guard("fmi2SetFMUstate", lambda: self._fmu.setFMUstate(state))
-
     def end(self) -> None:
         """Terminate and free the instance; safe after a failure and when called twice."""
         if self._fmu is not None and not self._terminated:
             self._terminated = True
             # FMI 2 allows no call after fmi2Fatal; pythonfmu even double-frees then.
             if not self._fatal:
-                try:
-                    self._fmu.terminate()
-                except Exception:  # a failed FMU may refuse to terminate; free it anyway
-                    pass
+                # Before initialisation is complete, or after fmi2Error, only
+                # fmi2FreeInstance is legal.
+                if self._initialized and not self._error:
+                    try:
+                        self._fmu.terminate()
+                    except Exception:  # a failed FMU may refuse to terminate; free it anyway
+                        pass
                 try:
                     self._fmu.freeInstance()
                 except Exception:
@@ -356,6 +348,7 @@ class FmuComponent:
             return call()
         except FMICallException as exc:
             self._fatal = self._fatal or exc.status >= 4
+            self._error = self._error or exc.status >= 3
             raise ComponentError(self.name, self._detail(what, exc.status),
                                  variable=variable) from exc
         except ComponentError:
@@ -365,6 +358,7 @@ class FmuComponent:
 
     def _fail(self, what: str, status: int) -> None:
         self._fatal = self._fatal or status >= 4
+        self._error = self._error or status >= 3
         raise ComponentError(self.name, self._detail(what, status))
 
     def _detail(self, what: str, status: int) -> str:

@@ -40,7 +40,7 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
     for spec in sc.components:
         variables = component_variables(spec.source)
         comp: dict[str, Any] = {"name": spec.name, "fmu": spec.source.name, "parameters": [],
-                                "inputs": [], "outputs": []}
+                                "calculated_parameters": [], "inputs": [], "outputs": []}
         lines.append(f"\ncomponent {spec.name}  ({spec.source.name})")
         for v in variables.values():
             if v.causality == "parameter":
@@ -52,6 +52,14 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
                                            "description": v.description})
                 lines.append(f"  parameter {v.name} = {value} {v.unit or ''}  [{source}]"
                              f"  {v.description}")
+        # info does not instantiate the FMUs: these are computed at initialisation of a run.
+        for v in variables.values():
+            if v.causality == "calculatedParameter":
+                comp["calculated_parameters"].append({"name": v.name, "type": v.type,
+                                                      "unit": v.unit,
+                                                      "description": v.description})
+                lines.append(f"  calculated parameter {v.name} [{v.unit or '-'}]  "
+                             f"(computed at initialisation)  {v.description}")
         for kind in ("input", "output"):
             for v in variables.values():
                 if v.causality == kind:

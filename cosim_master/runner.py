@@ -33,7 +33,6 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
     """
     scenario = apply_overrides(load(ssp), overrides)
     out = Path(output_dir) if output_dir is not None else Path("results") / scenario.name
-    out.mkdir(parents=True, exist_ok=True)
     meta = {"ssp": str(ssp), "overrides": list(overrides), "algorithm": mode,
             **(extra or {})}
     options = RunOptions(step_size=step_size, stop_time=stop_time, scans=scans,
@@ -42,5 +41,8 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
     execution = build_execution(scenario, options, out, factories=factories)
     if observers is None:
         observers = default_observers(out, images=images, plot=images, quiet=quiet)
-    status = execution.run(observers)
+    # The folder is made once the run is accepted (also by the checks after initialisation),
+    # so a refused run leaves none; failing to make it refuses the run.
+    status = execution.run(observers, on_start=lambda info: info.output_dir.mkdir(
+        parents=True, exist_ok=True))
     return status, out

@@ -23,7 +23,7 @@ from fmpy.ssp.ssd import Component as SsdComponent
 from fmpy.ssp.ssd import read_ssd
 from lxml import etree
 
-from .component import VariableInfo
+from .component import VariableInfo, variables_of
 from .errors import ScenarioError
 from .scenario import (
     SIGNAL_ROLES,
@@ -46,6 +46,7 @@ AFM_ANNOTATION_TYPE = "org.afm-es-cosim.signals"
 _NS = {"ssd": SSD_NS, "ssc": SSC_NS, "osp": OSP_NS, "afm": AFM_NS}
 
 _variables_cache: dict[Path, dict[str, VariableInfo]] = {}
+_unpacked: dict[tuple[Path, int, int], Path] = {}  # SSP archive (path, size, mtime) -> folder
 
 
 def load(path: str | Path) -> Scenario:
@@ -67,7 +68,7 @@ def load(path: str | Path) -> Scenario:
             tree = etree.fromstring(zf.read("SystemStructure.ssd"))
         except etree.XMLSyntaxError as exc:
             raise ScenarioError(f"{label}: SystemStructure.ssd is not XML: {exc}") from exc
-        _check_binding_sources(label, tree, set(zf.namelist()))
+        _check_binding_sources(label, tree, zf)
     if isinstance(archive, io.BytesIO):
         archive.seek(0)
     try:
@@ -94,7 +95,7 @@ def load(path: str | Path) -> Scenario:
             raise ScenarioError(f"{label}: component {element.name!r}: cannot read "
                                 f"{element.source}: {exc}") from exc
         params = _parameters(label, element.name, element.parameterBindings,
-                             variables[element.name], prefix="")
+                             variables[element.name])
         components.append(ComponentSpec(element.name, fmu, MappingProxyType(params)))
 
     names = {c.name for c in components}
@@ -129,11 +130,7 @@ def component_variables(fmu: Path) -> dict[str, VariableInfo]:
     fmu = Path(fmu)
     if fmu not in _variables_cache:
         md = read_model_description(str(fmu), validate=False)
-        _variables_cache[fmu] = {
-            v.name: VariableInfo(name=v.name, value_reference=v.valueReference, type=v.type,
-                                 causality=v.causality, variability=v.variability,
-                                 unit=v.unit, start=v.start, description=v.description or "")
-            for v in md.modelVariables}
+        _variables_cache[fmu] = variables_of(md)  # the same description as FmuComponent's
     return _variables_cache[fmu]
 
 
@@ -175,12 +172,19 @@ def _open(path: Path) -> tuple[Path, zipfile.ZipFile | io.BytesIO | str]:
         return path, buffer
     if not zipfile.is_zipfile(path):
         raise ScenarioError(f"{path}: not an SSP archive (not a zip file)")
+    # One unpacking per archive and process: its FMUs' extractions (kept for the process,
+    # see fmu_component) are then reused by every later load instead of piling up.
+    stat = path.stat()
+    key = (path.resolve(), stat.st_size, stat.st_mtime_ns)
+    if key in _unpacked:
+        return _unpacked[key], str(path)
     with zipfile.ZipFile(path) as zf:
         if "SystemStructure.ssd" not in zf.namelist():
             raise ScenarioError(f"{path}: the archive has no SystemStructure.ssd")
         target = Path(tempfile.mkdtemp(prefix=f"cosim_ssp_{path.stem}_"))
         atexit.register(shutil.rmtree, target, True)
         zf.extractall(target)
+    _unpacked[key] = target
     return target, str(path)
 
 
@@ -204,8 +208,8 @@ def _check_parameter(label: str, component: str, name: str, type_: str | None,
     return ParameterValue(var.type, parsed, origin, var.unit)
 
 
-def _parameters(label: str, component: str, bindings: list, variables: dict[str, VariableInfo],
-                prefix: str) -> dict[str, ParameterValue]:
+def _parameters(label: str, component: str, bindings: list, variables: dict[str, VariableInfo]
+                ) -> dict[str, ParameterValue]:
     params: dict[str, ParameterValue] = {}
     for binding in bindings:
         origin = f"{label}: {binding.source or 'inline parameter set'} of {component!r}"
@@ -219,14 +223,48 @@ def _parameters(label: str, component: str, bindings: list, variables: dict[str,
     return params
 
 
-def _check_binding_sources(label: str, tree: etree._Element, names: set[str]) -> None:
-    """Every ``ParameterBinding source`` names a file of the SSP."""
+def _check_binding_sources(label: str, tree: etree._Element, zf: zipfile.ZipFile) -> None:
+    """Every ``ParameterBinding source`` names a file of the SSP, and each .ssv is valid."""
+    names = set(zf.namelist())
     for comp in tree.iterfind(".//ssd:Component", _NS):
         for binding in comp.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", _NS):
             source = binding.get("source")
             if source is not None and source not in names:
                 raise ScenarioError(f"{label}: component {comp.get('name')!r}: its parameter "
                                     f"binding source {source!r} is missing from the SSP")
+            if source is not None and source.endswith(".ssv"):
+                _check_ssv(f"{label}: {source}", zf.read(source))
+
+
+def _check_ssv(where: str, data: bytes) -> None:
+    """Validate a parameter set here: fmpy would blame SystemStructure.ssd for its errors."""
+    try:
+        root = etree.fromstring(data)
+    except etree.XMLSyntaxError as exc:
+        raise ScenarioError(f"{where}: not XML: {exc}") from exc
+    schema = _ssv_schema()
+    if schema.validate(root):
+        return
+    entry = schema.error_log[0]
+    for param in root.iter("{*}Parameter"):
+        if any(el.sourceline == entry.line for el in param.iter()):
+            raise ScenarioError(f"{where}: parameter {param.get('name')!r}: {entry.message}")
+    raise ScenarioError(f"{where}: not a valid SSP 1.0 parameter set (line {entry.line}): "
+                        f"{entry.message}")
+
+
+_SSV_SCHEMA: list[etree.XMLSchema] = []
+
+
+def _ssv_schema() -> etree.XMLSchema:
+    """fmpy's SSP 1.0 parameter-values schema (parsed once)."""
+    if not _SSV_SCHEMA:
+        import fmpy.ssp.ssd
+
+        schema_dir = Path(fmpy.ssp.ssd.__file__).parent / "schema"
+        _SSV_SCHEMA.append(etree.XMLSchema(file=str(schema_dir /
+                                                    "SystemStructureParameterValues.xsd")))
+    return _SSV_SCHEMA[0]
 
 
 _CONNECTOR_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
@@ -315,9 +353,6 @@ def _experiment(label: str, tree: etree._Element) -> ExperimentSpec:
     algo = default.find(".//osp:FixedStepAlgorithm", _NS)
     if algo is not None:
         step = _float_attr(label, algo, "baseStepSize")
-    own = default.find(".//afm:Stepping", _NS)
-    if own is not None and own.get("stepSize") is not None:
-        step = _float_attr(label, own, "stepSize")
     if step is not None and step <= 0:
         raise ScenarioError(f"{label}: the step size must be positive, not {step}")
     return ExperimentSpec(start_time=start, stop_time=stop, step_size=step)

@@ -76,3 +76,48 @@ def test_jacobi_mode_reads_everything_first() -> None:
 def test_unknown_mode_is_refused() -> None:
     with pytest.raises(ValueError, match="mode must be"):
         plan_steps([], {}, [], mode="newton")
+
+
+def test_an_input_without_feedthrough_still_orders_its_source_first() -> None:
+    # b's output depends on v only, but b also takes w from a: a must be read before b
+    # writes its inputs, or b steps with a's previous value of y.
+    deps = {"b": {"z": ("v",)}, "a": {"y": ("u",)}, "s": {"x": ()}}
+    cons = [con("s.x", "a.u"), con("s.x", "b.v"), con("a.y", "b.w")]
+    plan = plan_steps(["b", "a", "s"], deps, cons)
+    assert plan.feedthrough == ("a", "b")
+    assert plan.rewrite == () and plan.jacobi_breaks == ()
+
+
+def test_a_cycle_through_an_input_without_feedthrough_rewrites_instead_of_breaking() -> None:
+    # a.y -> b.w (w does not feed through), b.z -> a.u (u does): b first, then a; b writes
+    # w again once a's output is read.
+    deps = {"a": {"y": ("u",)}, "b": {"z": ("v",)}, "s": {"x": ()}}
+    cons = [con("a.y", "b.w"), con("b.z", "a.u"), con("s.x", "b.v")]
+    plan = plan_steps(["a", "b", "s"], deps, cons)
+    assert plan.feedthrough == ("b", "a")
+    assert plan.rewrite == ("b",) and plan.jacobi_breaks == ()
+    assert "written again at the end for b" in plan.describe()
+
+
+def test_the_loop_break_cuts_a_connection_of_the_cycle() -> None:
+    # a <-> b is the loop; b -> c hangs off it and must not be cut (c is first in file order).
+    deps = {"c": {"y": ("u",)}, "a": {"y": ("u",)}, "b": {"y": ("u",)}}
+    cons = [con("a.y", "b.u"), con("b.y", "a.u"), con("b.y", "c.u")]
+    plan = plan_steps(["c", "a", "b"], deps, cons)
+    assert plan.jacobi_breaks == (con("b.y", "a.u"),)
+    assert plan.feedthrough == ("a", "b", "c")
+
+
+def test_each_algebraic_loop_is_broken_once() -> None:
+    deps = {n: {"y": ("u",), "z": ("v",)} for n in "abcd"}
+    cons = [con("c.y", "d.u"), con("d.y", "c.u"), con("a.y", "b.u"), con("b.y", "a.u"),
+            con("b.z", "c.v")]
+    plan = plan_steps(["c", "d", "a", "b"], deps, cons)
+    assert set(plan.jacobi_breaks) == {con("d.y", "c.u"), con("b.y", "a.u")}
+    assert plan.feedthrough.index("b") < plan.feedthrough.index("c")
+
+
+def test_a_self_loop_is_broken() -> None:
+    deps = {"a": {"y": ("u",)}}
+    plan = plan_steps(["a"], deps, [con("a.y", "a.u")])
+    assert plan.jacobi_breaks == (con("a.y", "a.u"),) and plan.feedthrough == ("a",)

@@ -81,9 +81,12 @@ def test_a_nan_stops_the_run_with_the_component_variable_and_time_named(
     assert summary["ok"] is False
     err = summary["error"]
     assert err["component"] == "adapter"
-    assert err["variable"] in ("eps", "eps_hat", "q", "eta")
+    # The master names the non-finite output, unless the adapter refuses the NaN itself.
+    assert err["variable"] in ("eps", "eps_hat", "q", "eta") or (
+        err["variable"] is None and "must be finite" in err["message"])
     assert 0 < err["t"] < 3 and err["tau"] > 0
-    assert len(cols["time"]) == summary["steps"]  # every row before the failing point kept
+    # Every row before the failing point kept (a failing step's own start row too).
+    assert len(cols["time"]) == summary["steps"] + (err["variable"] is None)
     assert np.isfinite(cols["eps"]).all()
 
 
@@ -102,19 +105,71 @@ def test_an_unstable_loop_is_refused_before_the_first_step(
 
 
 def test_eps_max_above_the_xy_limit_of_the_settings_is_refused(build_dir: Path,
-                                                               capsys) -> None:
+                                                               tmp_path: Path, capsys) -> None:
     """N = 20 lowers the raster's limit to 0.0436; the file's eps_max = 0.2 is refused."""
-    rc = main(["run", str(build_dir / "scenario1.ssp"), "-p", "n_lines=20", "--quiet"])
+    out = tmp_path / "out"
+    rc = main(["run", str(build_dir / "scenario1.ssp"), "-p", "n_lines=20", "--quiet",
+               "--output-dir", str(out)])
     assert rc == 2
     err = capsys.readouterr().err
     assert "adapter.eps_max = 0.2 is not below" in err and "0.04357" in err
+    assert not out.exists()  # a refused run leaves no (empty) results folder
+
+
+def test_an_output_dir_under_a_file_is_an_error_naming_it(build_dir: Path, tmp_path: Path,
+                                                          capsys) -> None:
+    (tmp_path / "file").write_text("")
+    out = tmp_path / "file" / "out"
+    rc = main(["run", str(build_dir / "scenario1.ssp"), "--stop-time", "0.001", "--quiet",
+               "--no-images", "--output-dir", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"cosim run: error: {out}: Not a directory") or \
+        f"{tmp_path / 'file'}" in err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["--scans", "0"], "--scans 0 runs until the stop time: give --stop-time"),
+    (["--step-size", "0"], "--step-size must be > 0, not 0.0"),
+    (["--tau-step", "-1"], "--tau-step must be positive, not -1.0"),
+])
+def test_bad_run_options_are_refused_before_anything_is_written(
+        build_dir: Path, tmp_path: Path, capsys, args: list[str], words: str) -> None:
+    out = tmp_path / "out"
+    rc = main(["run", str(build_dir / "scenario1.ssp"), *args, "--quiet",
+               "--output-dir", str(out)])
+    assert rc == 2 and words in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_quiet_still_reports_a_failure_on_stderr(build_dir: Path, tmp_path: Path,
+                                                capsys) -> None:
+    rc = main(["run", str(build_dir / "scenario1.ssp"), "-p", "xy_gain=1e6", "--quiet",
+               "--no-images", "--output-dir", str(tmp_path)])
+    assert rc == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("FAILED: component 'xy_controller'")
+
+
+def test_a_repeated_record_and_scans_0_run(build_dir: Path, tmp_path: Path) -> None:
+    rc = main(["run", str(build_dir / "scenario1.ssp"), "--scans", "0", "--stop-time", "0.01",
+               "--record", "plant.p_x", "--record", "plant.p_x", "--quiet", "--no-images",
+               "--output-dir", str(tmp_path)])
+    assert rc == 0
+    cols, summary = load_run(tmp_path)
+    assert "plant.p_x" in cols and summary["run"]["names"].count("plant.p_x") == 1
+    assert summary["run"]["tau_end"] is None  # no scan length with --scans 0
+    assert summary["t_end"] == pytest.approx(0.01)
 
 
 def test_cosim_info_lists_components_parameters_and_plan(build_dir: Path, capsys) -> None:
     assert main(["info", str(build_dir / "scenario1.ssp")]) == 0
     text = capsys.readouterr().out
     for word in ("component plant", "component adapter", "parameter omega = 210",
-                 "feedthrough order scan_generator", "adapter.tau -> scan_generator.tau"):
+                 "feedthrough order scan_generator", "adapter.tau -> scan_generator.tau",
+                 "calculated parameter eps_bar [1]", "calculated parameter tau_end [s]"):
         assert word in text
 
 
@@ -176,7 +231,7 @@ def test_fixed_rate_of_equal_duration_spreads_the_line_error(build_dir: Path,
     fx_cols, fx_summary = load_run(fixed)
     assert fx_summary["scan_duration_s"] == pytest.approx(es_summary["scan_duration_s"],
                                                           rel=1e-3)
-    steady = slice(None)
-    es_le = es_cols["L_e"][es_cols["tau"] > 0.05][steady]
-    fx_le = fx_cols["L_e"][fx_cols["tau"] > 0.05][steady]
+    # After the first 5 lines (tau > 0.05 s), when the adaptive rate has settled.
+    es_le = es_cols["L_e"][es_cols["tau"] > 0.05]
+    fx_le = fx_cols["L_e"][fx_cols["tau"] > 0.05]
     assert np.std(fx_le) > 3 * np.std(es_le)

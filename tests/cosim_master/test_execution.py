@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -175,14 +176,25 @@ def test_a_nan_output_is_caught_and_named(tmp_path: Path) -> None:
     assert rec.table().shape[0] == 50
 
 
-def test_an_observer_that_raises_is_detached_and_the_run_goes_on(tmp_path: Path) -> None:
+def test_an_observer_that_raises_is_detached_and_the_run_goes_on(tmp_path: Path,
+                                                                 capsys) -> None:
     class Broken(Observer):
+        calls = 0
+
         def block_complete(self, block: np.ndarray) -> None:
+            self.calls += 1
             raise OSError("disk full")
 
-    status, rec, _ = run(tmp_path=tmp_path, observers=[Broken()])
+        def finished(self, status: RunStatus) -> None:
+            raise AssertionError("a detached observer is not finished")
+
+    broken = Broken()
+    status, rec, _ = run(RunOptions(block_rows=100), tmp_path=tmp_path, observers=[broken])
     assert status.ok
     assert rec.status is status
+    assert len(rec.rows) > 1 and broken.calls == 1  # detached after its first failure
+    err = capsys.readouterr().err
+    assert "observer Broken failed in block_complete and is detached: disk full" in err
 
 
 def test_a_run_without_an_end_is_refused(tmp_path: Path) -> None:
@@ -190,6 +202,183 @@ def test_a_run_without_an_end_is_refused(tmp_path: Path) -> None:
 
     with pytest.raises(ScenarioError, match="cannot tell when the run ends"):
         run(tmp_path=tmp_path, tau_end_role=False)
+
+
+def test_a_scan_length_of_nan_ends_as_a_failure_that_observers_see(tmp_path: Path) -> None:
+    """Found only in the loop, after the observers started: they are finished, not left."""
+    status, rec, _ = run(tmp_path=tmp_path, comps=[adapter(), scan(math.nan), integrator()])
+    assert not status.ok and "cannot tell when the run ends" in status.reason
+    assert rec.status is status and status.error["message"] == status.reason
+
+
+def test_any_exception_after_the_observers_started_gives_a_failed_status(
+        tmp_path: Path) -> None:
+    def out(s, i):
+        if s["y"] > 1e-3:
+            raise KeyError("bug")
+        return {"y": s["y"]}
+
+    integ = MockComponent("integrator", inputs=["r"], outputs=["y"], state={"y": 0.0},
+                          out=out, step=lambda s, i, t, h: s.update(y=s["y"] + i["r"] * h))
+    status, rec, comps = run(tmp_path=tmp_path, comps=[adapter(), scan(), integ])
+    assert not status.ok and status.reason == "KeyError: 'bug'"
+    assert status.steps > 0 and status.t_end == pytest.approx(status.steps * H)
+    assert rec.status is status and rec.table().shape[0] == status.steps
+    assert all(c.ended for c in comps.values())
+
+
+@pytest.mark.parametrize(("options", "words"), [
+    (RunOptions(tau_step=-1.0), "--tau-step must be positive"),
+    (RunOptions(tau_step=0.0), "--tau-step must be positive"),
+    (RunOptions(step_size=0.0), "--step-size must be > 0, not 0.0"),
+    (RunOptions(step_size=-1.0), "--step-size must be > 0, not -1.0"),
+    (RunOptions(scans=0), "--scans 0 runs until the stop time: give --stop-time"),
+])
+def test_bad_options_are_refused_before_any_observer_starts(
+        tmp_path: Path, options: RunOptions, words: str) -> None:
+    from cosim_master.errors import ScenarioError
+
+    comps = [adapter(), scan(), integrator()]
+    with pytest.raises(ScenarioError, match=re.escape(words)):
+        Execution(system(*comps), {c.name: c for c in comps}, options, tmp_path)
+
+
+def test_tau_uniform_stepping_needs_variable_step_components(tmp_path: Path) -> None:
+    from cosim_master.errors import ScenarioError
+
+    comps = [adapter(), scan(), integrator()]
+    comps[2].can_handle_variable_step = False
+    with pytest.raises(ScenarioError, match="'integrator' cannot handle a variable"):
+        Execution(system(*comps), {c.name: c for c in comps}, RunOptions(tau_step=1e-3),
+                  tmp_path)
+
+
+def test_scans_0_runs_to_the_stop_time_with_no_scan_length(tmp_path: Path) -> None:
+    status, rec, _ = run(RunOptions(scans=0, stop_time=0.5),
+                         tmp_path=tmp_path, comps=[adapter(), scan(0.1), integrator()])
+    assert status.ok and status.reason == "stop time reached" and status.steps == 500
+    assert math.isnan(rec.info.tau_end) and not rec.info.tau_end_known
+    assert status.tau_end > 0.1  # past one scan length: nothing ends or bins on it
+
+
+def test_a_repeated_record_gives_one_column(tmp_path: Path) -> None:
+    status, rec, _ = run(RunOptions(record=("integrator.y", "scan.r", "integrator.y")),
+                         tmp_path=tmp_path)
+    assert status.ok
+    assert rec.info.names[-2:] == ("integrator.y", "scan.r")
+
+
+def test_tau_uniform_stepping_ends_on_the_stop_time(tmp_path: Path) -> None:
+    # eps = 0.5: h = 2e-3 would step past the stop time 1e-3
+    status, rec, _ = run(RunOptions(tau_step=1e-3, stop_time=1e-3), tmp_path=tmp_path)
+    assert status.ok and status.reason == "stop time reached"
+    assert status.t_end == 1e-3 and status.steps == 1
+    assert rec.table()[-1, 0] == 1e-3
+
+
+@pytest.mark.parametrize("eps", [0.0, -0.5])
+def test_tau_uniform_stepping_refuses_eps_at_or_below_zero(tmp_path: Path,
+                                                           eps: float) -> None:
+    status, rec, _ = run(RunOptions(tau_step=1e-3), tmp_path=tmp_path,
+                         comps=[adapter(eps), scan(), integrator()])
+    assert not status.ok and status.steps == 0
+    assert status.error["component"] == "adapter" and status.error["variable"] == "eps"
+    assert status.error["t"] == 0.0 and status.error["tau"] == 0.0
+    assert "needs eps > 0" in status.reason and rec.status is status
+
+
+def test_progress_before_the_first_step_is_at_the_start_time(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from cosim_master.errors import ComponentError
+
+    class FailsAtStart(MockComponent):
+        def start(self) -> None:
+            raise ComponentError(self.name, "refused")
+
+    comps = [adapter(), scan(), FailsAtStart("integrator", inputs=["r"], outputs=["y"],
+                                             out=lambda s, i: {"y": 0.0})]
+    sc = replace(system(*comps), experiment=ExperimentSpec(2.5, None, H))
+    rec = Recorder()
+    status = Execution(sc, {c.name: c for c in comps}, RunOptions(), tmp_path).run([rec])
+    assert not status.ok and status.t_end == 2.5 and status.error["t"] == 2.5
+
+
+def test_the_rate_limit_refuses_a_nan_eps_max(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from cosim_master.errors import ScenarioError
+
+    comps = [adapter(), scan(), integrator()]
+    sc = system(*comps)
+    sc = replace(sc, signals={**sc.signals, "eps_max": SignalRef("adapter", "eps_max"),
+                              "eps_bar": SignalRef("xy", "eps_bar")})
+    ex = Execution(sc, {c.name: c for c in comps}, RunOptions(), tmp_path)
+    ex._check_rate_limit({"eps_max": 0.1, "eps_bar": 0.2})
+    for eps_max in (0.2, math.nan):
+        with pytest.raises(ScenarioError, match="is not below the stability limit"):
+            ex._check_rate_limit({"eps_max": eps_max, "eps_bar": 0.2})
+
+
+def _bare(*components: MockComponent, cons: tuple[ConnectionSpec, ...],
+          tau: SignalRef) -> Scenario:
+    return Scenario("mock", Path("mock.ssp"),
+                    tuple(ComponentSpec(c.name, Path(c.name)) for c in components), cons,
+                    ExperimentSpec(0.0, None, H), {"tau": tau})
+
+
+def _counter() -> MockComponent:
+    """State-only: x = tau = the number of steps taken."""
+    return MockComponent("s", outputs=["x", "tau"], state={"n": 0.0},
+                         out=lambda s, i: {"x": s["n"], "tau": s["n"]},
+                         step=lambda s, i, t, h: s.update(n=s["n"] + 1))
+
+
+def _seen(name: str, inputs: list[str], out) -> tuple[MockComponent, list[float]]:
+    """A feedthrough component that records the w it steps with."""
+    seen: list[float] = []
+    comp = MockComponent(name, inputs=inputs, outputs=["z" if name == "b" else "y"],
+                         out=out, step=lambda s, i, t, h: seen.append(i.get("w", math.nan)),
+                         feedthrough=["z" if name == "b" else "y"])
+    return comp, seen
+
+
+@pytest.mark.parametrize("cycle", [False, True])
+def test_an_input_without_feedthrough_steps_with_the_current_value(
+        tmp_path: Path, cycle: bool) -> None:
+    """b's z depends on v only; b also takes w = a.y. b must step with a.y of this point."""
+    b, seen = _seen("b", ["v", "w"], lambda s, i: {"z": i["v"]})
+    b.output_dependencies = lambda: {"z": ("v",)}
+    a, _ = _seen("a", ["u"], lambda s, i: {"y": i["u"]})
+    s_ = _counter()
+    # cycle: a takes b.z (a -> b -> a through the non-feedthrough w); else a takes s.x
+    cons = (ConnectionSpec("s", "x", "b", "v"), ConnectionSpec("a", "y", "b", "w"),
+            ConnectionSpec("b" if cycle else "s", "z" if cycle else "x", "a", "u"))
+    ex = Execution(_bare(b, a, s_, cons=cons, tau=SignalRef("s", "tau")),
+                   {c.name: c for c in (b, a, s_)}, RunOptions(stop_time=5 * H), tmp_path)
+    status = ex.run([])
+    assert status.ok and status.steps == 5
+    assert ex.plan.jacobi_breaks == ()
+    assert seen == [0.0, 1.0, 2.0, 3.0, 4.0]
+
+
+def test_a_nan_is_blamed_on_the_component_read_first(tmp_path: Path) -> None:
+    """a's NaN reaches b within the point; the bus lists b first, the blame goes to a."""
+    b = MockComponent("b", inputs=["v"], outputs=["z"], out=lambda s, i: {"z": 2 * i["v"]},
+                      feedthrough=["z"])
+    a = MockComponent("a", outputs=["y", "tau"], state={"n": 0.0},
+                      out=lambda s, i: {"y": math.nan if s["n"] >= 3 else s["n"],
+                                        "tau": 0.5 * s["n"]},
+                      step=lambda s, i, t, h: s.update(n=s["n"] + 1))
+    cons = (ConnectionSpec("a", "y", "b", "v"),)
+    ex = Execution(_bare(b, a, cons=cons, tau=SignalRef("a", "tau")),
+                   {"b": b, "a": a}, RunOptions(stop_time=1.0, record=("b.z",)), tmp_path)
+    assert ex.slot[("b", "z")] < ex.slot[("a", "y")]
+    status = ex.run([])
+    assert not status.ok
+    assert status.error["component"] == "a" and status.error["variable"] == "y"
+    assert status.error["t"] == pytest.approx(3 * H)
+    assert status.error["tau"] == 1.5  # this point's tau, not the previous one
 
 
 def test_ctrl_c_stops_at_a_step_boundary_and_keeps_the_rows(tmp_path: Path) -> None:
@@ -204,12 +393,13 @@ def test_ctrl_c_stops_at_a_step_boundary_and_keeps_the_rows(tmp_path: Path) -> N
 
     integ = MockComponent("integrator", inputs=["r"], outputs=["y"], state={"y": 0.0},
                           out=lambda s, i: {"y": s["y"]}, step=step)
+    before = signal.getsignal(signal.SIGINT)  # SIG_IGN in a background job
     status, rec, comps = run(tmp_path=tmp_path, comps=[adapter(), scan(), integ])
     assert not status.ok and status.reason == "interrupted"
     assert status.steps == 201  # the step that saw the signal finished; the next one did not
     assert rec.table().shape[0] == 201  # t_0 ... t_200
     assert all(c.ended for c in comps.values())
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before  # the handler of before the run
 
 
 def test_the_files_stop_time_does_not_cut_a_scan_short(tmp_path: Path) -> None:

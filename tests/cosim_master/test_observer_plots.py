@@ -37,12 +37,30 @@ def test_decimation_keeps_each_buckets_extremes(tmp_path):
 
 
 def test_memory_does_not_depend_on_rows(tmp_path):
+    """What the observer holds after its blocks, measured, is the same for 1k and 20k rows."""
+    import tracemalloc
+
     info = make_info(tmp_path, n_lines=20)
     rows = raster_rows(info, surface, d_tau=1e-5)
-    short, long = ScanRatePlotObserver(max_points=1000), ScanRatePlotObserver(max_points=1000)
-    feed(short, info, rows[:1000])
-    feed(long, info, rows)
-    assert long._min.nbytes == short._min.nbytes == 500 * 3 * 8
+    buffer = np.empty((500, rows.shape[1]))
+
+    def held(n_rows: int) -> int:
+        observer = ScanRatePlotObserver(max_points=1000)
+        tracemalloc.start()
+        try:
+            observer.simulation_initialized(info)
+            for start in range(0, n_rows, len(buffer)):
+                n = min(len(buffer), n_rows - start)
+                buffer[:n] = rows[start:start + n]
+                observer.block_complete(buffer[:n])
+            return tracemalloc.get_traced_memory()[0]
+        finally:
+            tracemalloc.stop()
+
+    short, long = held(1000), held(len(rows))
+    assert len(rows) > 15_000  # 19k more rows of 6 floats: ~0.9 MB if they were kept
+    assert long - short < 20_000
+    assert long < 2 * 500 * 3 * 8 + 20_000  # two (buckets x signals) arrays and change
 
 
 def test_png_is_written_with_set_point(tmp_path):
