@@ -64,7 +64,7 @@ def test_late_commands_are_counted_by_the_daq(daq: SimDaq) -> None:
     runs = []
     # The test's own clock brackets each write against its deadline (the schedule's
     # origin after pacer(k): it moves when the pacer skips periods).
-    surely_late = maybe_late = 0
+    surely_late = 0
     for k in range(30):
         daq.pacer(k)
         due = daq.pacer.origin + k * daq.period + daq.deadline
@@ -73,13 +73,14 @@ def test_late_commands_are_counted_by_the_daq(daq: SimDaq) -> None:
             time.sleep(10 * H)  # the command of step 5 misses its sample instant
         before = time.perf_counter()
         daq.write(u)
-        after = time.perf_counter()
         surely_late += before > due
-        maybe_late += after > due
         runs.append(daq.consecutive_misses)
     daq.read(sample)  # the DAQ has processed every command now
     assert surely_late >= 1
-    assert surely_late <= daq.deadline_misses <= maybe_late
+    # A command written after its deadline is late wherever it is looked at. No upper
+    # bound from this side: the process judges a command when it reads it, which on a
+    # loaded machine can be after a write that was itself on time.
+    assert daq.deadline_misses >= surely_late
     assert max(runs) >= 1
 
 
