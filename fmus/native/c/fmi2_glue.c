@@ -10,6 +10,10 @@
  *   model_configure(inst, m, report)               build from the parameters; 0 or -1
  *   model_inputs_set(m)                            after inputs were set (feedthrough)
  *   model_do_step(inst, m, t, h)                   one communication step; 0 or -1
+ * A model whose state is not plain data (window buffers on the heap) defines
+ * NAT_HEAP_STATE and provides model_free(inst, m), model_state_size(m),
+ * model_state_write(m, bytes) and model_state_read(inst, m, bytes, size) (0 or -1): an FMU
+ * state is then those bytes.
  * Parameters are read when initialisation mode is left; until then an output read after
  * a parameter changed reconfigures quietly (FMI 2.0 lets a master read calculated
  * values in initialisation mode), as the Python wrappers do.
@@ -177,6 +181,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component c) {
     NatInstance *inst = (NatInstance *)c;
     if (inst == NULL) return;
+#ifdef NAT_HEAP_STATE
+    model_free(inst, &inst->m);
+#endif
     nat_free(inst, inst->instance_name);
     nat_free(inst, inst);
 }
@@ -228,6 +235,9 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 fmi2Status fmi2Reset(fmi2Component c) {
     NatInstance *inst = (NatInstance *)c;
     if (inst == NULL) return fmi2Error;
+#ifdef NAT_HEAP_STATE
+    model_free(inst, &inst->m);
+#endif
     model_defaults(&inst->m);
     model_configure(inst, &inst->m, 0);
     inst->dirty = 0;
@@ -363,6 +373,109 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return fmi2OK;
 }
 
+#ifdef NAT_HEAP_STATE
+/* ---- FMU state: the model's bytes (plain data and window buffers) ------------------ */
+typedef struct {
+    size_t size;
+    unsigned char bytes[]; /* model_state_write's */
+} NatBlob;
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    NatInstance *inst = (NatInstance *)c;
+    if (inst == NULL || state == NULL) return fmi2Error;
+    size_t size = model_state_size(&inst->m);
+    NatBlob *blob = (NatBlob *)*state;
+    if (blob != NULL && blob->size != size) { /* a reused state of another size */
+        nat_free(inst, blob);
+        blob = NULL;
+    }
+    if (blob == NULL) blob = (NatBlob *)nat_alloc(inst, sizeof(NatBlob) + size);
+    *state = blob;
+    if (blob == NULL) return fmi2Error;
+    blob->size = size;
+    model_state_write(&inst->m, blob->bytes);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    NatInstance *inst = (NatInstance *)c;
+    const NatBlob *blob = (const NatBlob *)state;
+    if (inst == NULL || state == NULL) return fmi2Error;
+    if (!nat_allowed(inst, "fmi2SetFMUstate", NAT_ALIVE | NAT_M(NAT_MODE_TERMINATED)))
+        return fmi2Error;
+    if (model_state_read(inst, &inst->m, blob->bytes, blob->size)) {
+        nat_log(inst, fmi2Error, "%s: fmi2SetFMUstate: the state cannot be restored",
+                NAT_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    NatInstance *inst = (NatInstance *)c;
+    if (inst == NULL || state == NULL) return fmi2Error;
+    nat_free(inst, *state);
+    *state = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    if (c == NULL || state == NULL || size == NULL) return fmi2Error;
+    *size = sizeof(NatSerialHeader) + ((const NatBlob *)state)->size;
+    return fmi2OK;
+}
+
+static void nat_serial_header(NatSerialHeader *h, size_t size) {
+    memset(h, 0, sizeof *h);
+    memcpy(h->magic, "AFMNAT1", 8);
+    snprintf(h->guid, sizeof h->guid, "%s", NAT_GUID);
+    h->size = size;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte serialized[],
+                                 size_t size) {
+    NatInstance *inst = (NatInstance *)c;
+    const NatBlob *blob = (const NatBlob *)state;
+    NatSerialHeader h;
+    if (inst == NULL || state == NULL || serialized == NULL) return fmi2Error;
+    if (size < sizeof h + blob->size) {
+        nat_log(inst, fmi2Error, "%s: fmi2SerializeFMUstate: buffer of %lu bytes is too small",
+                NAT_MODEL_IDENTIFIER, (unsigned long)size);
+        return fmi2Error;
+    }
+    nat_serial_header(&h, blob->size);
+    memcpy(serialized, &h, sizeof h);
+    memcpy(serialized + sizeof h, blob->bytes, blob->size);
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serialized[], size_t size,
+                                   fmi2FMUstate *state) {
+    NatInstance *inst = (NatInstance *)c;
+    NatSerialHeader want;
+    if (inst == NULL || serialized == NULL || state == NULL) return fmi2Error;
+    if (size < sizeof want) {
+        nat_log(inst, fmi2Error, "%s: fmi2DeSerializeFMUstate: not a state of this FMU",
+                NAT_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
+    size_t n = size - sizeof want;
+    nat_serial_header(&want, n);
+    if (memcmp(serialized, &want, sizeof want) != 0 || n < sizeof(NatModel)) {
+        nat_log(inst, fmi2Error, "%s: fmi2DeSerializeFMUstate: not a state of this FMU",
+                NAT_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
+    if (*state != NULL) nat_free(inst, *state);
+    NatBlob *blob = (NatBlob *)nat_alloc(inst, sizeof(NatBlob) + n);
+    *state = blob;
+    if (blob == NULL) return fmi2Error;
+    blob->size = n;
+    memcpy(blob->bytes, serialized + sizeof want, n);
+    return fmi2OK;
+}
+
+#else
 /* ---- FMU state: a copy of the model's plain-data state ------------------------------- */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
     NatInstance *inst = (NatInstance *)c;
@@ -436,6 +549,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serialized[],
     memcpy(*state, serialized + sizeof want, sizeof(NatModel));
     return fmi2OK;
 }
+
+#endif /* NAT_HEAP_STATE */
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
                                         size_t nUnknown, const fmi2ValueReference vKnown[],
