@@ -74,13 +74,15 @@ ADAPTER_FMUS: Mapping[str, tuple[str, str]] = MappingProxyType({
     "ren": ("ren_adapter_fmu.py", "es_controller_fmu"),
 })
 
-# FMU key of a plant-side wrapper -> the key of its native C build (fmus.native): same
-# variables, so a scenario can use either.
+# FMU key of a wrapper -> the key of its native C build (fmus.native): same variables, so
+# a scenario can use either. Ren has no native build (it stays the pythonfmu FMU).
 NATIVE_FMUS: Mapping[str, str] = MappingProxyType({
     "plant": "plant_native",
     "xy_controller": "xy_controller_native",
     "z_controller": "z_controller_native",
     "scan_generator": "scan_generator_native",
+    "es": "es_native",
+    "fixed": "fixed_native",
 })
 
 # The closed loop of Fig. 1 + Fig. 3, identical in every scenario ("component.variable").
@@ -324,17 +326,24 @@ def scenarios() -> list[ScenarioDef]:
 
 
 def native_scenario(sc: ScenarioDef) -> ScenarioDef | None:
-    """``sc`` with its plant-side components swapped for their native C builds.
+    """``sc`` with its components swapped for their native C builds where there is one.
 
-    Named ``<name>_native``; the adapter stays the pythonfmu FMU. None when the native
-    plant cannot simulate the scenario's sample (a height map: its spline stays in Python).
+    Named ``<name>_native``: the plant-side components and the extremum-seeking or
+    fixed-rate adapter are native, the Ren adapter stays the pythonfmu FMU. None when the
+    native plant cannot simulate the scenario's sample (a height map: its spline stays in
+    Python).
     """
     if not isinstance(sc.plant_scenario.sample, BentPlane | SigmoidGrating):
         return None
     components = tuple(dataclasses.replace(c, fmu=NATIVE_FMUS.get(c.fmu, c.fmu))
                        for c in sc.components)
+    adapter = sc.component("adapter").fmu
+    native_adapter = adapter in NATIVE_FMUS
     return dataclasses.replace(
-        sc, name=f"{sc.name}_native", title=f"{sc.title} (native C plant-side FMUs)",
-        description=f"{sc.description} Plant, XY and Z controllers and scan generator are "
-        "the native C FMUs (fmus.native), the adapter the pythonfmu FMU.",
+        sc, name=f"{sc.name}_native",
+        title=f"{sc.title} (native C FMUs)" if native_adapter
+        else f"{sc.title} (native C plant-side FMUs)",
+        description=f"{sc.description} Plant, XY and Z controllers, scan generator"
+        + (" and adapter are the native C FMUs (fmus.native)." if native_adapter else
+           " are the native C FMUs (fmus.native), the adapter the pythonfmu FMU."),
         components=components)

@@ -27,7 +27,7 @@ from fmpy.validation import validate_fmu
 from fmus.native import build_native
 from fmus.native.build_native import CFLAGS, build_native_fmus
 from fmus.native.codegen import NATIVE_SPECS, fmi_headers_dir
-from fmus.scenarios import COMPONENT_FMUS, NATIVE_FMUS
+from fmus.scenarios import ADAPTER_FMUS, COMPONENT_FMUS, NATIVE_FMUS
 from plant_models.lti import DiscreteStateSpace
 from plant_models.scenarios import scenario_one
 
@@ -47,7 +47,9 @@ def native_paths(fmu_paths: dict[str, Path]) -> dict[str, Path]:
 
 def test_the_specs_and_the_scenario_keys_agree() -> None:
     assert {s.python_key: s.key for s in NATIVE_SPECS} == dict(NATIVE_FMUS)
-    assert {s.python_key for s in NATIVE_SPECS} == set(COMPONENT_FMUS)
+    # Every plant-side wrapper and the ES and fixed-rate adapters; Ren stays pythonfmu.
+    assert {s.python_key for s in NATIVE_SPECS} == set(COMPONENT_FMUS) | {"es", "fixed"}
+    assert set(ADAPTER_FMUS) - set(NATIVE_FMUS) == {"ren"}
 
 
 @pytest.mark.parametrize("name", NATIVE)
