@@ -1,13 +1,15 @@
 """The ``<name>_native.ssp`` scenarios: the runs of the pythonfmu ones, in our master and libcosim.
 
-``scenario1_native.ssp`` swaps the four plant-side FMUs for their native C builds (the
-adapter stays the pythonfmu FMU): through ``cosim run`` it must reproduce
-``scenario1.ssp`` to 1e-9, with a fixed and with a tau-uniform (variable) step, and in
-libcosim it must agree with our master's Jacobi mode as the Python scenario does.
+``scenario1_native.ssp`` swaps the four plant-side FMUs and the ES adapter for their
+native C builds (the fixed-rate adapter too; Ren stays pythonfmu): through ``cosim run``
+it must reproduce ``scenario1.ssp`` to 1e-9 (``e_z`` and ``eps`` to 1e-12 relative RMS),
+with a fixed and with a tau-uniform (variable) step, and in libcosim it must agree with
+our master's Jacobi mode as the Python scenario does.
 """
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +17,7 @@ import pytest
 
 from cosim_master.observers import read_timeseries_csv
 from cosim_master.runner import run_scenario
+from tests.fmus.support import relative_rms
 
 pytestmark = pytest.mark.fmu
 
@@ -40,6 +43,16 @@ def test_every_scenario_has_a_native_variant(native_built: Path) -> None:
         f"{name}_native" for name in SCENARIOS}
 
 
+@pytest.mark.parametrize(("name", "adapter"), [
+    ("scenario1", "ExtremumSeekingAdapterNative"), ("scenario2_fixed", "FixedRateAdapterNative"),
+    ("raster_ren", "RenAdapterFmu")])
+def test_the_native_scenarios_use_the_native_adapters_but_ren(native_built: Path, name: str,
+                                                              adapter: str) -> None:
+    with zipfile.ZipFile(native_built / f"{name}_native.ssp") as zf:
+        fmus = {Path(n).stem for n in zf.namelist() if n.endswith(".fmu")}
+    assert adapter in fmus and "AfmPlantNative" in fmus, fmus
+
+
 @pytest.mark.parametrize(("name", "options"), [
     ("scenario1", {"stop_time": 3.0}),
     # A fast start takes the spiral out to the grating's edges (x = +/-0.75 um) in 2 s.
@@ -55,6 +68,9 @@ def test_the_native_scenario_reproduces_the_python_one(native_built: Path, tmp_p
     for column, want in python.items():
         scale = max(np.max(np.abs(want)), 1e-300)
         assert np.max(np.abs(native[column] - want)) <= 1e-9 * scale, column
+    # The plant's 3e-14 round-off differences are all that reach the adapter.
+    assert relative_rms(native["e_z"], python["e_z"]) <= 1e-12
+    assert relative_rms(native["eps"], python["eps"]) <= 1e-12
     if "tau_step" in options:  # the steps did vary
         assert np.ptp(np.diff(python["time"])) > 1e-6
     assert np.ptp(native["p_x"]) > 1.0 and np.ptp(native["e_z"]) > 0.5  # the tip scanned

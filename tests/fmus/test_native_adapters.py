@@ -1,0 +1,295 @@
+"""The native ES and fixed-rate adapters, driven through fmpy, against the Python cores.
+
+- every output (``eps``, ``eps_hat``, ``tau``, ``q``, ``L_e``, ``eta``, ``limit_active``,
+  ``optimiser_on``) is bit-identical to :class:`ExtremumSeekingAdapter` /
+  :class:`FixedRateAdapter` at every step: generated ``e_z`` that drives ``eps_hat`` onto
+  both limits, ``p = 1, 1.5, 2, 3, inf``, every built-in performance function, a rate
+  limit and an optimiser start, variable and zero steps; the recorded Scenario One and Two
+  runs of the reference simulator; the pythonfmu FMU;
+- the same parameter refusals with the wrapper's messages; a ``module:function``
+  performance refused naming ``performance`` and the Python FMU;
+- FMU state get/set/serialise restores the window buffers (also into a fresh instance).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from es_controller_fmu import (
+    ExtremumSeekingAdapter,
+    ExtremumSeekingParams,
+    FixedRateAdapter,
+    FixedRateParams,
+    ParameterError,
+    scenario_one_es_params,
+    scenario_two_es_params,
+)
+from es_controller_fmu.es_adapter_fmu import ExtremumSeekingAdapterFmu
+from es_controller_fmu.fixed_rate_adapter_fmu import FixedRateAdapterFmu
+from fmus.scenarios import adapter_parameters
+from plant_models.closed_loop import SimulationResult
+from plant_models.scenarios import PlantScenario
+from tests.fmus.support import FmuInstance, initialisation_error
+
+pytestmark = pytest.mark.fmu
+
+ES = "ExtremumSeekingAdapterNative"
+FIXED = "FixedRateAdapterNative"
+REALS = ("eps", "eps_hat", "tau", "q", "L_e", "eta")
+BOOLS = ("limit_active", "optimiser_on")
+VARIABLE_STEPS = np.tile([1e-4, 2.5e-4, 5e-5, 0.0, 3e-4], 2000)  # zero steps included
+
+
+@pytest.fixture(scope="module")
+def paths(fmu_paths: dict[str, Path]) -> dict[str, Path]:
+    if ES not in fmu_paths:
+        pytest.skip("the native FMUs were not built (no C compiler)")
+    return fmu_paths
+
+
+def _e_z(n: int, seed: int, scale: float) -> np.ndarray:
+    """A line-periodic error with noise and bursts (nm)."""
+    rng = np.random.default_rng(seed)
+    k = np.arange(n)
+    return scale * (np.sin(3e-3 * k) + 0.4 * rng.standard_normal(n)
+                    + 6.0 * (np.sin(2e-4 * k) > 0.95))
+
+
+def _outputs(fmu: FmuInstance) -> tuple[list[float], list[bool]]:
+    return (fmu.slave.getReal(fmu.vrs(*REALS)),
+            [bool(b) for b in fmu.slave.getBoolean(fmu.vrs(*BOOLS))])
+
+
+def _core_outputs(core: Any) -> tuple[list[float], list[bool]]:
+    return [getattr(core, n) for n in REALS], [bool(getattr(core, n)) for n in BOOLS]
+
+
+def _compare_with_core(path: Path, core: Any, e_z: np.ndarray | Callable[[int, float], float],
+                       h: np.ndarray) -> np.ndarray:
+    """Step the FMU and the core side by side; every output must be the same double.
+
+    ``e_z`` is a sequence, or ``e_z(k, eps)`` for a loop closed over a stand-in plant.
+    """
+    fmu = FmuInstance(path, adapter_parameters(core.params))
+    e_vr = fmu.vrs("e_z")
+    rows = np.empty((len(h), len(REALS) + len(BOOLS)))
+    source = e_z if callable(e_z) else (lambda k, _eps: float(e_z[k]))
+    try:
+        for k, step in enumerate(h.tolist()):
+            got, want = _outputs(fmu), _core_outputs(core)
+            e = source(k, core.eps)
+            assert got == want, (k, got, want)
+            rows[k] = [*want[0], *want[1]]
+            fmu.slave.setReal(e_vr, [e])
+            fmu.step(step)
+            core.step(step, e)
+        assert _outputs(fmu) == _core_outputs(core)
+    finally:
+        fmu.close()
+    return rows
+
+
+@pytest.mark.parametrize(("params", "scale", "steps", "limit"), [
+    # p = inf, small error: the optimiser drives eps_hat onto eps_max - a.
+    ({"eps_hat0": 0.05, "delta": 20.0}, 0.5, 1e-4, "high"),
+    # p = 2, large error: onto eps_min + a; variable and zero steps.
+    ({"p": 2.0, "eps_hat0": 0.1, "delta": 20.0}, 3.0, "variable", "low"),
+    ({"p": 1.0, "performance": "setpoint_speed", "performance_params": (("w", 30.0),)},
+     1.0, 1e-4, None),
+    ({"p": 1.5, "performance": "asymmetric_setpoint",
+      "performance_params": (("w_over", 2.0), ("w_under", 0.5))}, 1.0, "variable", None),
+    ({"p": 3.0, "performance": "speed_accuracy", "eps_hat0": 0.08}, 0.5, 1e-4, None),
+    ({"rate_max": 0.05, "optimiser_start": 0.0, "delta": 200.0, "eps_hat0": 0.1}, 1.0,
+     1e-4, None),
+    ({"optimiser_start": math.inf, "tau_phi": 0.0}, 1.0, 1e-4, None),
+], ids=["p-inf-upper-limit", "p2-lower-limit", "p1-setpoint-speed", "p1.5-asymmetric",
+        "p3-speed-accuracy", "rate-max", "never-optimise"])
+def test_es_adapter_is_bit_identical_to_the_core(paths: dict[str, Path], params: dict,
+                                                  scale: float, steps: Any,
+                                                  limit: str | None) -> None:
+    core = ExtremumSeekingAdapter(ExtremumSeekingParams(**params))
+    n = 10_000
+    h = VARIABLE_STEPS[:n] if steps == "variable" else np.full(n, steps)
+    rows = _compare_with_core(paths[ES], core, _e_z(n, 7, scale), h)
+    assert core.tau > 2.0 * core.params.line_period  # the windows filled and slid
+    if limit is not None:  # projected onto eps_max - a or eps_min + a
+        bound = core._hi if limit == "high" else core._lo
+        assert np.any(rows[:, 6].astype(bool) & (rows[:, 1] == bound))
+
+
+def test_both_limits_are_hit_and_left(paths: dict[str, Path]) -> None:
+    # A stand-in plant e_z = k eps: with k = 10 the error stays below e_z* and eps_hat
+    # climbs onto eps_max - a; with k = 2000 it overshoots and eps_hat falls onto
+    # eps_min + a.
+    n = 12_000
+    noise = 0.1 * np.random.default_rng(1).standard_normal(n)
+
+    def e_z(k: int, eps: float) -> float:
+        return (10.0 if k < n // 2 else 2000.0) * eps * (math.sin(0.05 * k) + noise[k])
+
+    core = ExtremumSeekingAdapter(ExtremumSeekingParams(eps_hat0=0.08, eps_max=0.1,
+                                                        delta=10.0, optimiser_start=0.012))
+    rows = _compare_with_core(paths[ES], core, e_z, np.full(n, 1e-4))
+    eps_hat, limit = rows[:, 1], rows[:, 6].astype(bool)
+    assert np.any(limit & (eps_hat == core._hi)) and np.any(limit & (eps_hat == core._lo))
+    assert np.all(rows[:, 0] >= core.params.eps_min) and np.all(rows[:, 0] <= 0.1)
+    assert not limit[0] and np.any(np.diff(limit.astype(int)) == -1)  # and left again
+
+
+@pytest.mark.parametrize("params", [{}, {"p": 2.0, "performance": "speed_accuracy"}],
+                         ids=["p-inf", "p2"])
+def test_fixed_rate_adapter_is_bit_identical_to_the_core(paths: dict[str, Path],
+                                                          params: dict) -> None:
+    core = FixedRateAdapter(FixedRateParams(eps_fixed=0.02, **params))
+    _compare_with_core(paths[FIXED], core, _e_z(6000, 5, 1.0), VARIABLE_STEPS[:6000])
+
+
+def test_es_adapter_replays_the_recorded_scenario(
+        paths: dict[str, Path], recorded: tuple[PlantScenario, SimulationResult]) -> None:
+    # The reference simulator's own ES core made eps and tau from this e_z.
+    ps, run = recorded
+    params = (scenario_one_es_params if ps.pattern.name == "raster"
+              else scenario_two_es_params)(eps_max=0.2)
+    fmu = FmuInstance(paths[ES], adapter_parameters(params))
+    try:
+        got = fmu.replay({"e_z": run.column("e_z")}, ("eps", "tau", "eps_hat"), ps.h)
+    finally:
+        fmu.close()
+    for i, name in enumerate(("eps", "tau", "eps_hat")):
+        assert np.array_equal(got[:, i], run.column(name)), name
+
+
+def test_es_adapter_is_bit_identical_to_the_pythonfmu_fmu(paths: dict[str, Path]) -> None:
+    params = adapter_parameters(ExtremumSeekingParams(p=2.0, eps_hat0=0.05))
+    inputs = {"e_z": _e_z(3000, 11, 1.0)}
+    outputs = (*REALS,)
+    results = []
+    for name in (ES, "ExtremumSeekingAdapterFmu"):
+        fmu = FmuInstance(paths[name], params)
+        try:
+            results.append(fmu.replay(inputs, outputs, VARIABLE_STEPS[:3000]))
+        finally:
+            fmu.close()
+    assert np.array_equal(results[0], results[1])
+
+
+# -- parameters -----------------------------------------------------------------------------
+def _python_refusal(cls: type, params: dict[str, Any]) -> str:
+    """The ParameterError the pythonfmu wrapper raises when initialisation ends."""
+    slave = cls(instance_name="python")
+    for name, value in params.items():
+        setattr(slave, name, value)
+    with pytest.raises(ParameterError) as info:
+        slave.exit_initialization_mode()
+    return str(info.value)
+
+
+@pytest.mark.parametrize(("name", "params"), [
+    (ES, {"a": 0.0}),
+    (ES, {"omega": -1.0}),
+    (ES, {"delta": math.nan}),
+    (ES, {"eps_min": 0.0}),
+    (ES, {"eps_max": 0.0025}),
+    (ES, {"eps_hat0": 0.5}),
+    (ES, {"eps_hat0": 1e-4}),
+    (ES, {"rate_max": -1.0}),
+    (ES, {"line_period": 0.0}),
+    (ES, {"p": 0.5}),
+    (ES, {"e_z_star": -1.0}),
+    (ES, {"tau_phi": 0.02}),
+    (ES, {"performance": "moon"}),
+    (ES, {"performance": "setpoint_speed", "performance_params": "w=1, v=2"}),
+    (ES, {"performance": "setpoint", "performance_params": "w=1"}),
+    (ES, {"performance_params": "w"}),
+    (ES, {"performance_params": "w=1; w=2"}),
+    (ES, {"performance_params": "w=inf"}),
+    (ES, {"performance_params": "w=x", "a": -1.0}),  # the string is parsed first
+    (FIXED, {"eps_fixed": 0.0}),
+    (FIXED, {"tau_phi": -1.0}),
+], ids=["a", "omega", "delta-nan", "eps_min", "eps_max", "eps_hat0-high", "eps_hat0-low",
+        "rate_max", "line_period", "p", "e_z_star", "tau_phi", "unknown-performance",
+        "unknown-param", "param-of-none", "not-name-value", "twice", "not-finite",
+        "parsed-first", "eps_fixed", "fixed-tau_phi"])
+def test_the_refusal_is_the_python_wrappers_message(paths: dict[str, Path], name: str,
+                                                    params: dict) -> None:
+    cls = ExtremumSeekingAdapterFmu if name == ES else FixedRateAdapterFmu
+    python = _python_refusal(cls, params)
+    native = initialisation_error(paths[name], params, status=3).strip()  # fmi2Error
+    assert native == f"{name}: {python}"
+
+
+def test_a_user_performance_function_is_refused_naming_the_python_fmu(
+        paths: dict[str, Path]) -> None:
+    spec = "tests.es_controller_fmu.user_performance:setpoint_with_bonus"
+    log = initialisation_error(paths[ES], {"performance": spec}, status=3)
+    assert f"{ES}: parameter 'performance' = '{spec}' is a user function" in log, log
+    assert "use ExtremumSeekingAdapterFmu" in log, log
+    # The Python FMU takes it.
+    fmu = FmuInstance(paths["ExtremumSeekingAdapterFmu"], {"performance": spec})
+    fmu.close()
+
+
+def test_a_bad_input_fails_the_step_as_the_core(paths: dict[str, Path]) -> None:
+    fmu = FmuInstance(paths[ES], instance="bad-e_z")
+    try:
+        fmu.step(1e-4)
+        fmu.set(e_z=math.inf)
+        with pytest.raises(FMICallException):
+            fmu.step(1e-4)
+    finally:
+        fmu.slave.freeInstance()
+    assert fmu.log[-1] == f"{ES}: step needs h >= 0 and a finite e_z, got h=0.0001, e_z=inf"
+
+
+# -- FMU state ---------------------------------------------------------------------------------
+def _run(fmu: FmuInstance, e_z: np.ndarray) -> np.ndarray:
+    return fmu.replay({"e_z": e_z}, REALS, 1e-4)
+
+
+@pytest.mark.parametrize("name", [ES, FIXED])
+def test_state_restores_the_windows(paths: dict[str, Path], name: str) -> None:
+    params = {"eps_fixed": 0.02} if name == FIXED else {"eps_hat0": 0.05, "p": 2.0}
+    e_z = _e_z(9000, 13, 1.0)
+    fmu = FmuInstance(paths[name], params)
+    fresh = FmuInstance(paths[name], params, instance="fresh")
+    try:
+        _run(fmu, e_z[:3000])  # windows full (tau > T_l), buffers grown past 256 samples
+        state = fmu.slave.getFMUState()
+        after = _run(fmu, e_z[3000:6000])
+        more = _run(fmu, e_z[6000:])  # the buffers change size meanwhile
+        fmu.slave.setFMUState(state)
+        assert np.array_equal(_run(fmu, e_z[3000:6000]), after)
+        # Serialised, restored into an instance that never stepped (empty buffers).
+        blob = fmu.slave.serializeFMUState(state)
+        restored = fresh.slave.deserializeFMUState(blob)
+        fresh.slave.setFMUState(restored)
+        assert np.array_equal(_run(fresh, e_z[3000:6000]), after)
+        assert np.array_equal(_run(fresh, e_z[6000:]), more)
+        # A state reused by getFMUstate at another size, then set again.
+        state = fmu.slave.getFMUState()
+        fmu.slave.setFMUState(state)
+        fmu.slave.freeFMUState(restored)
+        fmu.slave.freeFMUState(state)
+    finally:
+        fmu.close()
+        fresh.close()
+
+
+def test_a_foreign_state_is_refused(paths: dict[str, Path]) -> None:
+    es = FmuInstance(paths[ES])
+    fixed = FmuInstance(paths[FIXED])
+    try:
+        blob = fixed.slave.serializeFMUState(fixed.slave.getFMUState())
+        with pytest.raises(FMICallException):
+            es.slave.deserializeFMUState(blob)
+        assert "not a state of this FMU" in es.log[-1]
+    finally:
+        es.close()
+        fixed.close()
