@@ -4,8 +4,8 @@ All engines run in this one process, on the same scan (the paper's Scenario One,
 adapter from eps_hat(0) = 0.02, 10 kHz), so the ratios between them are meaningful on
 any machine: the monolithic reference, the master over the seven pythonfmu FMUs
 (``scenario1.ssp``) and, when the native FMUs were built (a C compiler is there), the
-master with the four plant-side FMUs native (``scenario1_native.ssp``; the adapter stays
-the pythonfmu FMU). Prints wall time, microseconds per communication step, the real-time
+master over the native C FMUs (``scenario1_native.ssp``: the four plant-side FMUs and the
+ES adapter). Prints wall time, microseconds per communication step, the real-time
 factor (physical scan time / wall time) and each master's ratio to the reference.
 
     python benchmarks/bench_scenario_one.py              # the first 20 lines
@@ -90,7 +90,7 @@ def main() -> None:
             ("master (pythonfmu FMUs)", run_master(ssp, lines))]
     native = ssp.with_name("scenario1_native.ssp")
     if native.exists():
-        rows.append(("master (native plant-side FMUs)", run_master(native, lines)))
+        rows.append(("master (native C FMUs)", run_master(native, lines)))
     print(f"Scenario One, {'full forward scan' if lines is None else f'{lines:g} lines'}, "
           "h = 1e-4 s")
     print(f"{'engine':<33}{'steps':>9}{'t (s)':>9}{'wall (s)':>10}{'us/step':>10}{'RTF':>8}"
