@@ -5,10 +5,10 @@ build]`` (and ``cosim build``, which calls :func:`build_all`). It builds the fou
 ``plant_models`` wrappers and the three scan-rate adapters with
 :func:`fmus.fmu_builder.build_fmu` (each validated by ``fmpy`` before it counts as
 built) and, when a C compiler is there, the native C builds of the four plant-side
-wrappers (:mod:`fmus.native.build_native`); then writes the scenarios of
-:mod:`fmus.scenarios` with :func:`fmus.ssp_writer.write_ssp`, plus a ``<name>_native``
-variant of each scenario the native FMUs can run, and checks each SSD against the SSP
-1.0 schema. The same sources give the same bytes.
+wrappers and of the ES and fixed-rate adapters (:mod:`fmus.native.build_native`); then
+writes the scenarios of :mod:`fmus.scenarios` with :func:`fmus.ssp_writer.write_ssp`,
+plus a ``<name>_native`` variant of each scenario the native FMUs can run, and checks
+each SSD against the SSP 1.0 schema. The same sources give the same bytes.
 """
 
 from __future__ import annotations

@@ -215,7 +215,7 @@ class Plan:
 
 
 def scenario_file(build_dir: Path, name: str) -> Path:
-    """The scenario file ``name``: native plant side where the build made one.
+    """The scenario file ``name``: the native C FMUs where the build made them.
 
     ``<name>_native.ssp`` agrees with the pythonfmu ``<name>.ssp`` to 1e-11 in half the
     time; without a C compiler only the latter exists.

@@ -1,4 +1,4 @@
-"""Native C builds of the four plant-side FMUs, generated from the same models.
+"""Native C builds of the four plant-side FMUs and the ES and fixed-rate adapters.
 
 ``codegen`` writes each FMU's ``modelDescription.xml`` (variables copied from the
 pythonfmu wrapper) and its C sources (generated tables and data plus the hand-written C

@@ -152,7 +152,8 @@ def build_native_fmus(out_dir: Path, log: Callable[[str], object] | None = print
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: ``python -m fmus.native.build_native [--output-dir build]``."""
     parser = argparse.ArgumentParser(prog="python -m fmus.native.build_native",
-                                     description="Build the native C FMUs of the plant side.")
+                                     description="Build the native C FMUs (plant side, "
+                                     "ES and fixed-rate adapters).")
     parser.add_argument("--output-dir", type=Path, default=Path("build"))
     args = parser.parse_args(argv)
     try:

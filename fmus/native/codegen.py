@@ -11,6 +11,11 @@ twice:
   ``(A, B, C, D)`` of ``G_xo``, ``G_yo`` and ``G_zo`` for both coefficient sets and every
   ``G_zo`` repair (``z_fix``, ``allow_unstable_z``), with the warning or error
   ``plant_models`` gives for each choice;
+- ``adapter_params.h`` for the scan-rate adapters, from the core's parameter dataclass:
+  the parameter table, the FMU conversions (found by probing the fields' converters) and
+  ``__post_init__``'s checks in its order, recorded by wrapping ``check_real`` (bounds made
+  of other parameters are translated from their ``low_is``/``high_is`` text and checked to
+  give Python's value), and the built-in performance functions with their defaults;
 - ``<modelIdentifier>.c``, the one translation unit that includes the hand-written C
   model of ``fmus/native/c/`` (see ``native.h`` there);
 - ``modelDescription.xml``, whose units, log categories, variables and model structure
