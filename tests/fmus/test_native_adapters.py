@@ -208,6 +208,10 @@ def _python_refusal(cls: type, params: dict[str, Any]) -> str:
     (ES, {"performance": "setpoint_speed", "performance_params": "w=1, v=2"}),
     (ES, {"performance": "setpoint", "performance_params": "w=1"}),
     (ES, {"performance_params": "w"}),
+    (ES, {"performance_params": "w=1; 1w =2"}),
+    (ES, {"performance_params": "w = 1_0.5, x y=3"}),
+    (ES, {"performance": " setpoint_speed ", "performance_params": "w=0x10"}),
+    (ES, {"performance": "setpoint", "performance_params": "b=1, a=2"}),
     (ES, {"performance_params": "w=1; w=2"}),
     (ES, {"performance_params": "w=inf"}),
     (ES, {"performance_params": "w=x", "a": -1.0}),  # the string is parsed first
@@ -215,7 +219,8 @@ def _python_refusal(cls: type, params: dict[str, Any]) -> str:
     (FIXED, {"tau_phi": -1.0}),
 ], ids=["a", "omega", "delta-nan", "eps_min", "eps_max", "eps_hat0-high", "eps_hat0-low",
         "rate_max", "line_period", "p", "e_z_star", "tau_phi", "unknown-performance",
-        "unknown-param", "param-of-none", "not-name-value", "twice", "not-finite",
+        "unknown-param", "param-of-none", "not-name-value", "bad-key", "spaced-key",
+        "hex", "unknown-sorted", "twice", "not-finite",
         "parsed-first", "eps_fixed", "fixed-tau_phi"])
 def test_the_refusal_is_the_python_wrappers_message(paths: dict[str, Path], name: str,
                                                     params: dict) -> None:

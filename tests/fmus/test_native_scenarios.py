@@ -93,3 +93,17 @@ def test_libcosim_runs_the_native_scenario_as_our_jacobi_master(native_built: Pa
         a, b = theirs.column(ref), ours[signal][1:n + 1]
         scale = max(np.max(np.abs(b)), 1e-12)
         assert np.max(np.abs(a - b)) <= 1e-9 * scale, signal
+
+
+@pytest.mark.slow
+def test_the_whole_native_scan_reproduces_the_python_one(native_built: Path,
+                                                         tmp_path: Path) -> None:
+    # The whole Scenario One scan (654k steps): the plant's round-off stays round-off.
+    python = _run(native_built / "scenario1.ssp", tmp_path / "python", record_every=10)
+    native = _run(native_built / "scenario1_native.ssp", tmp_path / "native", record_every=10)
+    assert len(python["time"]) == len(native["time"]) > 60_000
+    for column, want in python.items():
+        scale = max(np.max(np.abs(want)), 1e-300)
+        assert np.max(np.abs(native[column] - want)) <= 1e-9 * scale, column
+    print("whole scan, relative RMS native vs python: " + ", ".join(
+        f"{c} {relative_rms(native[c], python[c]):.1e}" for c in ("e_z", "eps", "tau")))

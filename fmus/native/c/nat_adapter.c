@@ -171,6 +171,8 @@ static int nat_performance(const NatInstance *inst, int report, const char *name
         if (next) *next++ = '\0';
         item = nat_strip_inplace(item);
         if (*item == '\0') continue;
+        char given[NAT_STRLEN]; /* the item as given, for the message */
+        snprintf(given, sizeof given, "%s", item);
         char *eq = strchr(item, '=');
         char *key = item, *value = NULL;
         if (eq) {
@@ -179,13 +181,11 @@ static int nat_performance(const NatInstance *inst, int report, const char *name
         }
         key = nat_strip_inplace(key);
         if (eq == NULL || !nat_is_identifier(key)) {
-            if (report) {
-                if (eq) *eq = '='; /* the item as given */
+            if (report)
                 nat_log(inst, fmi2Error, "%s: performance_params: expected 'name=value' items "
                         "separated by ',' or ';', got %s in %s", NAT_MODEL_IDENTIFIER,
-                        nat_repr_str(item, shown, sizeof shown),
+                        nat_repr_str(given, shown, sizeof shown),
                         nat_repr_str(params_text, shown2, sizeof shown2));
-            }
             return -1;
         }
         for (int k = 0; k < n; ++k) {
