@@ -45,6 +45,12 @@ _BUNDLED_RUN = textwrap.dedent("""
     for name in ("plant_models", "fmus.component_base", "es_controller_fmu"):
         module = sys.modules.get(name)
         print(name, "->", getattr(module, "__file__", None))
+    # pythonfmu 0.7's exit-time finalizePythonInterpreter reads its interpreter state after
+    # a static destructor freed it (valgrind shows it for any set of these FMUs); with
+    # some heap layouts glibc then aborts. The checks are done: skip the exit handlers.
+    sys.stdout.flush()
+    import os
+    os._exit(0)
 """)
 
 
