@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from ctypes import byref
 from pathlib import Path
 from typing import Any
 
@@ -277,9 +278,14 @@ def test_state_restores_the_windows(paths: dict[str, Path], name: str) -> None:
         fresh.slave.setFMUState(restored)
         assert np.array_equal(_run(fresh, e_z[3000:6000]), after)
         assert np.array_equal(_run(fresh, e_z[6000:]), more)
-        # A state reused by getFMUstate at another size, then set again.
-        state = fmu.slave.getFMUState()
+        # A state handed back to fmi2GetFMUstate when the windows hold another number of
+        # samples (FMI lets the FMU reuse it): it must be resized, not overrun.
+        fmu.slave.setFMUState(state)  # after 3000 steps
+        _run(fmu, e_z[3000:6000])
+        fmu.slave.fmi2GetFMUstate(fmu.slave.component, byref(state))  # after 6000
+        fmu.slave.setFMUState(restored)  # back to 3000
         fmu.slave.setFMUState(state)
+        assert np.array_equal(_run(fmu, e_z[6000:]), more)
         fmu.slave.freeFMUState(restored)
         fmu.slave.freeFMUState(state)
     finally:
