@@ -189,7 +189,8 @@ def test_the_build_without_a_compiler_writes_no_native_scenarios(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["AfmPlantNative", "XyControllerNative"])
+@pytest.mark.parametrize("name", ["AfmPlantNative", "XyControllerNative",
+                                  "ExtremumSeekingAdapterNative"])
 def test_fmpy_recompiles_the_sources_into_a_working_fmu(native_paths: dict[str, Path],
                                                         tmp_path: Path, name: str) -> None:
     # A tool that builds source FMUs (fmpy's CMake project) gets the same behaviour.
