@@ -4,8 +4,8 @@ All engines run in this one process, on the same scan (the paper's Scenario One,
 adapter from eps_hat(0) = 0.02, 10 kHz), so the ratios between them are meaningful on
 any machine: the monolithic reference, the master over the five pythonfmu FMUs of
 ``scenario1.ssp`` and, when the native FMUs were built (a C compiler is there), the
-master with the four plant-side FMUs native (``scenario1_native.ssp``; the adapter stays
-the pythonfmu FMU). Set-up (building models, loading and initialising FMUs) is timed
+master over the native C FMUs (``scenario1_native.ssp``: the four plant-side FMUs and the
+ES adapter). Set-up (building models, loading and initialising FMUs) is timed
 apart from stepping for every engine, so microseconds per step and the ratios compare
 the stepping loops alone; the real-time factor is physical time / total wall time.
 
@@ -98,7 +98,7 @@ def main() -> None:
                 ("master (pythonfmu FMUs)", run_master(ssp, lines))]
         native = ssp.with_name("scenario1_native.ssp")
         if native.exists():
-            rows.append(("master (native plant-side FMUs)", run_master(native, lines)))
+            rows.append(("master (native C FMUs)", run_master(native, lines)))
     print(f"Scenario One, {'full forward scan' if lines is None else f'{lines:g} lines'} "
           "requested, h = 1e-4 s; us/step and / ref time the stepping loop alone")
     print(f"{'engine':<33}{'steps':>9}{'lines':>7}{'t (s)':>8}{'setup (s)':>10}"
