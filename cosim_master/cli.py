@@ -94,8 +94,14 @@ def _add_build(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_build(args: argparse.Namespace) -> int:
     from fmus.build import build_all
+    from fmus.fmu_builder import FmuBuildError
 
-    built = build_all(args.output_dir, log=None if args.quiet else print)
+    try:
+        built = build_all(args.output_dir, log=None if args.quiet else print)
+    except (FmuBuildError, ValueError, TypeError, OSError) as exc:
+        # A failed compile or validation, a scenario the models refuse, an unwritable folder.
+        print(f"cosim build: error: {exc}", file=sys.stderr)
+        return 1
     if not args.quiet:
         print(f"built {len(built)} files into {args.output_dir}")
     return 0

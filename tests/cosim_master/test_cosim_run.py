@@ -164,6 +164,21 @@ def test_a_repeated_record_and_scans_0_run(build_dir: Path, tmp_path: Path) -> N
     assert summary["t_end"] == pytest.approx(0.01)
 
 
+def test_a_failed_build_is_one_line_on_stderr(monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    import fmus.build
+    from fmus.fmu_builder import FmuBuildError
+
+    def broken(*_: object, **__: object) -> list[Path]:
+        raise FmuBuildError("XyControllerNative.c: the C compiler failed: boom")
+
+    monkeypatch.setattr(fmus.build, "build_all", broken)
+    assert main(["build", "--output-dir", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "cosim build: error: XyControllerNative.c: the C compiler failed" in err
+    assert "Traceback" not in err
+
+
 def test_cosim_info_lists_components_parameters_and_plan(build_dir: Path, capsys) -> None:
     assert main(["info", str(build_dir / "scenario1.ssp")]) == 0
     text = capsys.readouterr().out

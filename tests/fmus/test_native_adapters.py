@@ -254,6 +254,25 @@ def test_a_bad_input_fails_the_step_as_the_core(paths: dict[str, Path]) -> None:
     assert fmu.log[-1] == f"{ES}: step needs h >= 0 and a finite e_z, got h=0.0001, e_z=inf"
 
 
+@pytest.mark.parametrize(("name", "params", "e_z", "core_message"), [
+    (ES, {}, 1e160, "the performance function 'setpoint' returned q = -inf for L_e = 1e+160 nm"),
+    ("FixedRateAdapterNative", {"p": 3.0}, 1e200,
+     "|e_z|^p overflows: e_z = 1e+200 nm with p = 3.0"),
+], ids=["es-q-inf", "fixed-power-overflow"])
+def test_a_diverged_error_fails_the_step_with_the_cores_message(
+        paths: dict[str, Path], name: str, params: dict, e_z: float, core_message: str) -> None:
+    """The core raises for a non-finite q or |e_z|^p; the native FMU says the same."""
+    fmu = FmuInstance(paths[name], params, instance="diverged")
+    try:
+        fmu.step(1e-4)
+        fmu.set(e_z=e_z)
+        with pytest.raises(FMICallException):
+            fmu.step(1e-4)
+    finally:
+        fmu.slave.freeInstance()
+    assert core_message in fmu.log[-1], fmu.log
+
+
 # -- FMU state ---------------------------------------------------------------------------------
 def _run(fmu: FmuInstance, e_z: np.ndarray) -> np.ndarray:
     return fmu.replay({"e_z": e_z}, REALS, 1e-4)

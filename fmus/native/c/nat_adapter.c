@@ -86,6 +86,7 @@ enum { NAT_PERF_SETPOINT, NAT_PERF_SETPOINT_SPEED, NAT_PERF_ASYMMETRIC_SETPOINT,
 typedef struct {
     int kind;
     double e_star, w, w_over, w_under;
+    char name[32]; /* for messages; plain data, so the state stays copyable */
 } NatPerformance;
 
 static double nat_performance_q(const NatPerformance *f, double L_e, double L_s) {
@@ -249,6 +250,7 @@ static int nat_performance(const NatInstance *inst, int report, const char *name
         }
         memset(out, 0, sizeof *out);
         out->kind = f->kind;
+        snprintf(out->name, sizeof out->name, "%s", f->name);
         out->e_star = e_star;
         for (int d = 0; d < f->n; ++d) {
             if (strcmp(f->keys[d], "w") == 0) out->w = bound[d];
@@ -323,17 +325,31 @@ static int nat_metric_init(const NatInstance *inst, int report, NatLineMetric *m
 /* LineMetric.push: (L_e, L_s, q) of the sample e_z at tau and the rate eps from tau on. */
 static int nat_metric_push(const NatInstance *inst, NatLineMetric *m, double tau, double e_z,
                            double eps, double *L_e, double *L_s, double *q) {
+    char shown[40], shown2[40], shown3[40], shown4[40];
     if (m->is_max) {
         if (nat_max_push(inst, &m->max, tau, fabs(e_z), L_e)) return -1;
     } else {
-        double integral;
-        if (nat_integral_push(inst, &m->integral, tau, pow(fabs(e_z), m->p), &integral))
+        double integral, power = pow(fabs(e_z), m->p);
+        if (isinf(power)) { /* Python's float ** raises OverflowError here */
+            nat_log(inst, fmi2Error, "%s: |e_z|^p overflows: e_z = %s nm with p = %s; the Z "
+                    "loop has diverged", NAT_MODEL_IDENTIFIER, nat_repr(e_z, shown, sizeof shown),
+                    nat_repr(m->p, shown2, sizeof shown2));
             return -1;
+        }
+        if (nat_integral_push(inst, &m->integral, tau, power, &integral)) return -1;
         /* A tiny negative from cancellation in the running sum must not give NaN. */
         *L_e = integral > 0.0 ? pow(integral * m->inv_t, m->inv_p) : 0.0;
     }
     if (nat_delay_push(inst, &m->delay, tau, eps, L_s)) return -1;
     *q = nat_performance_q(&m->perf, *L_e, *L_s);
+    if (!isfinite(*q)) { /* a NaN or inf would poison the windows for good */
+        nat_log(inst, fmi2Error, "%s: the performance function '%s' returned q = %s for L_e = "
+                "%s nm, L_s = %s (e_z = %s nm); it must be finite", NAT_MODEL_IDENTIFIER,
+                m->perf.name,
+                nat_repr(*q, shown, sizeof shown), nat_repr(*L_e, shown2, sizeof shown2),
+                nat_repr(*L_s, shown3, sizeof shown3), nat_repr(e_z, shown4, sizeof shown4));
+        return -1;
+    }
     return 0;
 }
 
