@@ -3,7 +3,7 @@
  * (FixedRateAdapter.step): eps = eps_fixed, t summed with Kahan compensation and
  * tau = eps t; the same line metric and q as the extremum-seeking adapter.
  */
-/* The windows live on the heap: fmi2_glue.c copies the state through the model. */
+/* The windows live on the heap: model_rings lists them, fmi2_glue.c frees and copies them. */
 #define NAT_HEAP_STATE 1
 
 struct NatModel {
@@ -73,26 +73,4 @@ static int model_do_step(NatInstance *inst, NatModel *m, double t, double h) {
     m->tau = m->eps * t_next;
     model_publish(m);
     return 0;
-}
-
-/* ---- heap state (fmi2_glue.c with NAT_HEAP_STATE) ------------------------------------ */
-static void model_free(const NatInstance *inst, NatModel *m) { nat_metric_free(inst, &m->metric); }
-
-static size_t model_state_size(NatModel *m) {
-    NatRing *rings[NAT_MAX_RINGS];
-    int n = model_rings(m, rings);
-    return nat_state_size(sizeof *m, rings, n);
-}
-
-static void model_state_write(NatModel *m, unsigned char *out) {
-    NatRing *rings[NAT_MAX_RINGS];
-    int n = model_rings(m, rings);
-    nat_state_write(m, sizeof *m, rings, n, out);
-}
-
-static int model_state_read(const NatInstance *inst, NatModel *m, const unsigned char *in,
-                            size_t size) {
-    NatRing *rings[NAT_MAX_RINGS];
-    int n = model_rings(m, rings);
-    return nat_state_read(inst, m, sizeof *m, rings, n, in, size);
 }

@@ -11,9 +11,9 @@
  *   model_inputs_set(m)                            after inputs were set (feedthrough)
  *   model_do_step(inst, m, t, h)                   one communication step; 0 or -1
  * A model whose state is not plain data (window buffers on the heap) defines
- * NAT_HEAP_STATE and provides model_free(inst, m), model_state_size(m),
- * model_state_write(m, bytes) and model_state_read(inst, m, bytes, size) (0 or -1): an FMU
- * state is then those bytes.
+ * NAT_HEAP_STATE and provides model_rings(m, rings), which lists every heap buffer (at
+ * most NAT_MAX_RINGS): the glue frees them, and an FMU state is the model's bytes followed
+ * by theirs (nat_windows.c's nat_state_*).
  * Parameters are read when initialisation mode is left; until then an output read after
  * a parameter changed reconfigures quietly (FMI 2.0 lets a master read calculated
  * values in initialisation mode), as the Python wrappers do.
@@ -178,11 +178,39 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return inst;
 }
 
+#ifdef NAT_HEAP_STATE
+/* ---- heap buffers: the model lists them (model_rings), the glue frees and copies them -- */
+static void model_free_rings(const NatInstance *inst, NatModel *m) {
+    NatRing *rings[NAT_MAX_RINGS];
+    int n = model_rings(m, rings);
+    for (int i = 0; i < n; ++i) nat_ring_free(inst, rings[i]);
+}
+
+static size_t model_state_size(NatModel *m) {
+    NatRing *rings[NAT_MAX_RINGS];
+    int n = model_rings(m, rings);
+    return nat_state_size(sizeof *m, rings, n);
+}
+
+static void model_state_write(NatModel *m, unsigned char *out) {
+    NatRing *rings[NAT_MAX_RINGS];
+    int n = model_rings(m, rings);
+    nat_state_write(m, sizeof *m, rings, n, out);
+}
+
+static int model_state_read(const NatInstance *inst, NatModel *m, const unsigned char *in,
+                            size_t size) {
+    NatRing *rings[NAT_MAX_RINGS];
+    int n = model_rings(m, rings);
+    return nat_state_read(inst, m, sizeof *m, rings, n, in, size);
+}
+#endif
+
 void fmi2FreeInstance(fmi2Component c) {
     NatInstance *inst = (NatInstance *)c;
     if (inst == NULL) return;
 #ifdef NAT_HEAP_STATE
-    model_free(inst, &inst->m);
+    model_free_rings(inst, &inst->m);
 #endif
     nat_free(inst, inst->instance_name);
     nat_free(inst, inst);
@@ -236,7 +264,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     NatInstance *inst = (NatInstance *)c;
     if (inst == NULL) return fmi2Error;
 #ifdef NAT_HEAP_STATE
-    model_free(inst, &inst->m);
+    model_free_rings(inst, &inst->m);
 #endif
     model_defaults(&inst->m);
     model_configure(inst, &inst->m, 0);

@@ -353,9 +353,3 @@ static int nat_metric_push(const NatInstance *inst, NatLineMetric *m, double tau
     return 0;
 }
 
-static void nat_metric_free(const NatInstance *inst, NatLineMetric *m) {
-    nat_ring_free(inst, &m->max.mono);
-    nat_ring_free(inst, &m->max.edge);
-    nat_ring_free(inst, &m->integral.samples);
-    nat_ring_free(inst, &m->delay.samples);
-}

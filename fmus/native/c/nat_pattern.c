@@ -150,3 +150,25 @@ NAT_MAYBE_UNUSED static int nat_pattern_models(const NatPattern *p, int axis,
         return 1;
     }
 }
+
+/* The pattern of the shared scan parameters, as the wrappers' scan_pattern() builds it:
+ * pattern, scan_size, line_period and n_lines checked in that order; 0, or -1 with the
+ * message logged. */
+static int nat_scan_pattern(const NatInstance *inst, const NatValues *v, int report,
+                            NatPattern *p) {
+    int kind, n_lines;
+    double size, line_period;
+    if (nat_choice(inst, v, P_pattern, report, &kind) ||
+        nat_real(inst, v, P_scan_size, report, &size) ||
+        nat_real(inst, v, P_line_period, report, &line_period) ||
+        nat_integer(inst, v, P_n_lines, report, &n_lines))
+        return -1;
+    if (nat_pattern_init(p, NAT_PARAMETERS[P_pattern].choices[kind], size, line_period,
+                         n_lines)) {
+        if (report) /* a choice of the Python wrapper that nat_pattern.c does not know */
+            nat_log(inst, fmi2Error, "%s: parameter 'pattern': no C implementation of '%s'",
+                    NAT_MODEL_IDENTIFIER, NAT_PARAMETERS[P_pattern].choices[kind]);
+        return -1;
+    }
+    return 0;
+}

@@ -29,21 +29,9 @@ static void model_defaults(NatModel *m) {
 static int model_configure(NatInstance *inst, NatModel *m, int report) {
     NatValues *v = &m->v;
     NatPattern p;
-    int kind, n_lines, scans;
-    double size, line_period;
-    if (nat_choice(inst, v, P_pattern, report, &kind) ||
-        nat_real(inst, v, P_scan_size, report, &size) ||
-        nat_real(inst, v, P_line_period, report, &line_period) ||
-        nat_integer(inst, v, P_n_lines, report, &n_lines) ||
-        nat_integer(inst, v, P_scans, report, &scans))
+    int scans;
+    if (nat_scan_pattern(inst, v, report, &p) || nat_integer(inst, v, P_scans, report, &scans))
         return -1;
-    if (nat_pattern_init(&p, NAT_PARAMETERS[P_pattern].choices[kind], size, line_period,
-                         n_lines)) {
-        if (report) /* a choice of the Python wrapper that nat_pattern.c does not know */
-            nat_log(inst, fmi2Error, "%s: parameter 'pattern': no C implementation of '%s'",
-                    NAT_MODEL_IDENTIFIER, NAT_PARAMETERS[P_pattern].choices[kind]);
-        return -1;
-    }
     m->p = p;
     v->r[R_tau_end] = p.tau_end;
     m->tau_stop = (double)scans * p.tau_end;

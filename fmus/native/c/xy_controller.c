@@ -139,23 +139,13 @@ static int model_configure(NatInstance *inst, NatModel *m, int report) {
     NatModel built = *m; /* committed only when everything is right */
     NatValues *v = &built.v;
     NatPattern p;
-    int kind, n_lines, set;
-    double size, line_period, gain, eps_bar;
+    int set;
+    double gain, eps_bar;
     char err[512];
-    if (nat_choice(inst, v, P_pattern, report, &kind) ||
-        nat_real(inst, v, P_scan_size, report, &size) ||
-        nat_real(inst, v, P_line_period, report, &line_period) ||
-        nat_integer(inst, v, P_n_lines, report, &n_lines) ||
+    if (nat_scan_pattern(inst, v, report, &p) ||
         nat_real(inst, v, P_xy_gain, report, &gain) ||
         nat_choice(inst, v, P_coefficients, report, &set))
         return -1;
-    if (nat_pattern_init(&p, NAT_PARAMETERS[P_pattern].choices[kind], size, line_period,
-                         n_lines)) {
-        if (report) /* a choice of the Python wrapper that nat_pattern.c does not know */
-            nat_log(inst, fmi2Error, "%s: parameter 'pattern': no C implementation of '%s'",
-                    NAT_MODEL_IDENTIFIER, NAT_PARAMETERS[P_pattern].choices[kind]);
-        return -1;
-    }
     set = nat_coefficient_set(NAT_PARAMETERS[P_coefficients].choices[set]);
     double eps = fmax(v->r[R_eps], 0.0);
     NatInternalModel models[NAT_IMC_MAX];
