@@ -87,41 +87,16 @@ class AdapterFmuBase(UnitSlave):
             else:
                 self.add_real(f.name, "parameter", unit=f.metadata["unit"],
                               description=f.metadata["description"])
-        names = {f.name for f in self._fields}
-        for var in self.vars.values():
-            if var.name in names:
-                var.setter = self._parameter_setter(var.name)
-        self._dirty = False
-        self._plain_getters: dict[Any, Any] = {}
+        self.track_parameters(f.name for f in self._fields)
 
     def _getter(self, name: str) -> Any:
         return lambda: getattr(self._adapter, name)
 
-    def _parameter_setter(self, name: str) -> Any:
-        def setter(value: Any) -> None:
-            setattr(self, name, value)
-            self._dirty = True
-
-        return setter
-
-    def enter_initialization_mode(self) -> None:
-        # Outputs follow the parameters until exit: wrap the getters in a rebuild.
-        for var in self.vars.values():
-            if var.causality.name == "output" and var not in self._plain_getters:
-                self._plain_getters[var] = var.getter
-                var.getter = self._refreshing(var.getter)
-
-    def _refreshing(self, plain: Any) -> Any:
-        def getter() -> Any:
-            if self._dirty:
-                self._dirty = False
-                try:
-                    self._adapter = self.adapter_type(self._params())
-                except Exception:  # reported by exit_initialization_mode
-                    pass
-            return plain()
-
-        return getter
+    def refresh_quietly(self) -> None:
+        try:
+            self._adapter = self.adapter_type(self._params())
+        except Exception:  # reported by exit_initialization_mode
+            pass
 
     def _params(self) -> Any:
         values = {}
@@ -133,10 +108,7 @@ class AdapterFmuBase(UnitSlave):
 
     def exit_initialization_mode(self) -> None:
         # Parameters are final now; a ParameterError here fails the FMI call.
-        for var, plain in self._plain_getters.items():
-            var.getter = plain
-        self._plain_getters.clear()
-        self._dirty = False
+        self.end_refreshing()
         self._adapter = self.adapter_type(self._params())
 
     def do_step(self, current_time: float, step_size: float) -> bool:

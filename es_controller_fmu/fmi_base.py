@@ -15,7 +15,7 @@ from __future__ import annotations
 import hashlib
 import sys
 import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 from xml.etree.ElementTree import Element, SubElement, tostring
 
@@ -58,6 +58,7 @@ _PINNED_MODULE_DICTS: list[dict[str, Any]] = []
 
 _CAUSALITY = {c.name: c for c in Fmi2Causality}
 _VARIABILITY = {v.name: v for v in Fmi2Variability}
+_COMPUTED = (Fmi2Causality.output, Fmi2Causality.calculatedParameter)
 
 
 class UnitSlave(Fmi2Slave):
@@ -69,6 +70,13 @@ class UnitSlave(Fmi2Slave):
     ``depends_on`` of an output lists the inputs it depends on *directly* (within
     one communication point). ``()`` means it depends on the state only, which is
     what lets a master evaluate it before setting this step's inputs.
+
+    Outputs and calculated parameters are ``initial="calculated"``: read in
+    initialisation mode they follow the parameters set so far. Parameters named in
+    :meth:`track_parameters` mark the slave dirty when set; until
+    :meth:`end_refreshing` (called by a subclass's ``exit_initialization_mode``) each
+    such read first calls :meth:`refresh_quietly` if it is. After that the plain
+    getters are back: the stepping path pays nothing.
     """
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -81,6 +89,49 @@ class UnitSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self._units: dict[str, str] = {}
         self._dependencies: dict[str, tuple[str, ...]] = {}
+        self._dirty = False
+        self._plain_getters: dict[Any, Callable[[], Any]] = {}
+
+    # -- initialisation mode: computed values follow the parameters ---------------------
+    def track_parameters(self, names: Iterable[str]) -> None:
+        """Setting any of these (registered) variables marks the slave dirty."""
+        wanted = set(names)
+        for var in self.vars.values():
+            if var.name in wanted:
+                var.setter = self._dirtying_setter(var.name)
+
+    def _dirtying_setter(self, name: str) -> Callable[[Any], None]:
+        def setter(value: Any) -> None:
+            setattr(self, name, value)
+            self._dirty = True
+
+        return setter
+
+    def refresh_quietly(self) -> None:
+        """Rebuild from the parameters set so far (errors wait for the exit of
+        initialisation mode, which reports them)."""
+
+    def enter_initialization_mode(self) -> None:
+        for var in self.vars.values():
+            if var.causality in _COMPUTED and var not in self._plain_getters:
+                self._plain_getters[var] = var.getter
+                var.getter = self._refreshing(var.getter)
+
+    def _refreshing(self, plain: Callable[[], Any]) -> Callable[[], Any]:
+        def getter() -> Any:
+            if self._dirty:
+                self._dirty = False
+                self.refresh_quietly()
+            return plain()
+
+        return getter
+
+    def end_refreshing(self) -> None:
+        """Parameters are final: put the plain getters back."""
+        for var, plain in self._plain_getters.items():
+            var.getter = plain
+        self._plain_getters.clear()
+        self._dirty = False
 
     # -- registration -----------------------------------------------------------------
     def add_real(

@@ -14,7 +14,8 @@ controller, Z controller, scan generator) have in common and pythonfmu does not 
 - outputs that are right in initialisation mode too: FMI 2.0 lets a master read
   calculated outputs after setting parameters and before ``exitInitializationMode``, so
   until then the output getters rebuild the objects when a parameter has changed; at
-  ``exit_initialization_mode`` the plain getters come back (no cost per step);
+  ``exit_initialization_mode`` the plain getters come back (no cost per step; the
+  mechanism is ``UnitSlave``'s, shared with the adapters);
 - (calculated parameters are listed in ``ModelStructure/InitialUnknowns`` by
   ``UnitSlave``, as FMI 2.0 requires).
 
@@ -26,12 +27,12 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from pythonfmu.enums import Fmi2Causality, Fmi2Status
+from pythonfmu.enums import Fmi2Status
 
 from es_controller_fmu.fmi_base import UnitSlave
 from plant_models.scan_patterns import PATTERNS, ScanPattern, pattern_from_spec
@@ -50,7 +51,6 @@ DEFAULT_STEP = 1e-4
 
 # What the wrapped plant_models constructors raise for a bad value.
 _BUILD_ERRORS = (ValueError, TypeError, ArithmeticError, OSError)
-_COMPUTED = (Fmi2Causality.output, Fmi2Causality.calculatedParameter)
 
 
 class FmuParameterError(ValueError):
@@ -173,18 +173,8 @@ class ComponentSlave(UnitSlave):
                 self.add_string(p.name, "parameter", description=p.description)
             else:
                 self.add_real(p.name, "parameter", unit=str(p.unit), description=p.description)
-        for var in self.vars.values():
-            if var.name in self._parameter_table:
-                var.setter = self._parameter_setter(var.name)
-        self._dirty = True
-        self._fast_getters: dict[Any, Callable[[], Any]] = {}
-
-    def _parameter_setter(self, name: str) -> Callable[[Any], None]:
-        def setter(value: Any) -> None:
-            setattr(self, name, value)
-            self._dirty = True
-
-        return setter
+        self.track_parameters(self._parameter_table)
+        self._dirty = True  # nothing is built yet
 
     # -- parameters ----------------------------------------------------------------------
     def value(self, name: str) -> Any:
@@ -223,33 +213,17 @@ class ComponentSlave(UnitSlave):
         """
         raise NotImplementedError
 
-    def enter_initialization_mode(self) -> None:
-        # Until exit: outputs follow the parameters set so far (see the module docstring).
-        for var in self.vars.values():
-            if var.causality in _COMPUTED and var not in self._fast_getters:
-                self._fast_getters[var] = var.getter
-                var.getter = self._refreshing(var.getter)
-
-    def _refreshing(self, fast: Callable[[], Any]) -> Callable[[], Any]:
-        def getter() -> Any:
-            if self._dirty:
-                self._dirty = False
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    try:
-                        self.configure()
-                    except Exception:  # reported by exit_initialization_mode
-                        pass
-            return fast()
-
-        return getter
+    def refresh_quietly(self) -> None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                self.configure()
+            except Exception:  # reported by exit_initialization_mode
+                pass
 
     def exit_initialization_mode(self) -> None:
         # Parameters are final now. A raised error fails fmi2ExitInitializationMode.
-        for var, fast in self._fast_getters.items():
-            var.getter = fast
-        self._fast_getters.clear()
-        self._dirty = False
+        self.end_refreshing()
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             self.configure()
