@@ -274,10 +274,12 @@ class Execution:
                                wall_time_s=time.perf_counter() - wall0, error=err.as_dict())
         except KeyboardInterrupt:
             k, t, tau = self._progress
-            status = RunStatus(ok=False, reason="interrupted", steps=k, t_end=t, tau_end=tau,
+            reason = self._stop_reason or "interrupted"
+            status = RunStatus(ok=False, reason=reason, steps=k, t_end=t, tau_end=tau,
                                wall_time_s=time.perf_counter() - wall0,
                                error={"component": None, "variable": None, "t": t,
-                                      "tau": tau, "message": "interrupted by the user"})
+                                      "tau": tau, "message": self._stop_reason or
+                                      "interrupted by the user"})
         except Exception as exc:
             if not started:
                 raise  # refused before the observers started: nothing to finish
@@ -298,6 +300,17 @@ class Execution:
         return status
 
     _stop_requested = False
+    _stop_reason: str | None = None
+
+    def request_stop(self, reason: str) -> None:
+        """Stop at the next step boundary, as Ctrl-C does; ``reason`` goes into the status.
+
+        Safe to call from any thread (a live view's server) and from a signal handler.
+        The first request's reason is kept.
+        """
+        if not self._stop_requested:
+            self._stop_reason = reason
+            self._stop_requested = True
 
     def _catch_interrupts(self) -> Callable[[], None]:
         """Turn Ctrl-C into a stop at the next step boundary; returns the undo.
