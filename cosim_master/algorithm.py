@@ -1,22 +1,12 @@
-"""The order in which the master exchanges values at each communication point.
+"""The stepping algorithm: the exchange plan, the bus, and the size of each step.
 
-A step of the fixed-step algorithm is a sampled-data step, like the dSPACE loop of
-the paper's experiment: every input at ``t_k`` sees outputs *at* ``t_k``, then all
-components advance to ``t_{k+1}``. Outputs that depend only on a component's state
-(declared ``dependencies=""``) are read first; components with direct feedthrough
-(the scan generator: ``tau -> r``) are visited in topological order of their
-connections (Gauss-Seidel within the communication point), so ``eps``, ``tau``,
-``r(tau)`` and the controllers see consistent values. A cycle that passes through
-an input without direct feedthrough is no algebraic loop: it is ordered so that every
-output is right, and a component whose input was written before its source was read
-writes its inputs again after all outputs are read (``rewrite``). A cycle of direct
-feedthrough (an algebraic loop) cannot be ordered: it is broken at one connection
-inside the cycle (one per cycle), which then carries the value of the previous
-communication point (a Jacobi break), and the plan says where.
-
-``jacobi`` mode reads every output before any input is written, as libcosim's fixed
-step algorithm does; it delays every feedthrough path by one step and exists to
-compare with third-party engines.
+A :class:`StepAlgorithm` owns what libcosim's ``fixed_step_algorithm`` owns: the order of
+the exchange at every communication point (a :class:`~cosim_master.step_plan.StepPlan`),
+the *bus* through which values move (one float64 slot per exchanged or exposed output),
+and the step sizing: :class:`FixedStep` (``h`` constant, ``t = t0 + k h``) or
+:class:`VariableStep` (``h = numerator / v`` for a variable ``v`` read at the start of the
+step: with ``v = eps`` and ``numerator = dtau`` the scan progress ``tau`` advances
+uniformly). It knows nothing of AFMs: which variable sizes the step is the caller's choice.
 """
 
 from __future__ import annotations
@@ -24,125 +14,126 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from .scenario import ConnectionSpec
+import numpy as np
 
-__all__ = ["StepPlan", "plan_steps"]
+from .component import Component
+from .errors import ScenarioError
+from .scenario import ConnectionSpec, SignalRef
+from .step_plan import StepPlan, plan_steps
+
+__all__ = ["FixedStep", "StepAlgorithm", "VariableStep"]
 
 
 @dataclass(frozen=True)
-class StepPlan:
-    """Which components to read first, which to visit in order, and the loop breaks."""
+class FixedStep:
+    """A constant communication step ``h`` in s."""
 
-    state_only: tuple[str, ...]  # outputs depend on the state only: read before any write
-    feedthrough: tuple[str, ...]  # in order: write inputs, then read outputs
-    jacobi_breaks: tuple[ConnectionSpec, ...]  # use the previous point's value
-    mode: str
-    # Feedthrough components that write their inputs again after every output is read: an
-    # input without feedthrough comes from a component visited later (or from itself). All
-    # its inputs are re-sent, so a loop break into it also steps with the current value.
-    rewrite: tuple[str, ...] = ()
+    h: float
 
-    def describe(self) -> str:
-        """One paragraph for ``cosim info`` and the run log."""
-        text = (f"{self.mode} stepping: outputs read first from "
-                f"{', '.join(self.state_only) or 'none'}; feedthrough order "
-                f"{' -> '.join(self.feedthrough) or 'none'}")
-        if self.rewrite:
-            text += "; inputs written again at the end for " + ", ".join(self.rewrite)
-        if self.jacobi_breaks:
-            text += "; algebraic loop broken (previous-step value) at " + ", ".join(
-                str(c) for c in self.jacobi_breaks)
-        return text
+    def __post_init__(self) -> None:
+        if not (self.h > 0 and self.h < float("inf")):
+            raise ScenarioError(f"the communication step must be a finite time > 0 s, "
+                                f"not {self.h}")
 
 
-def plan_steps(components: Sequence[str],
-               dependencies: Mapping[str, Mapping[str, tuple[str, ...] | None]],
-               connections: Sequence[ConnectionSpec], mode: str = "gauss-seidel") -> StepPlan:
-    """Derive the exchange order from the connection graph.
+@dataclass(frozen=True)
+class VariableStep:
+    """``h = numerator / value(ref)``, from the value at the start of each step.
+
+    ``requirement`` is what an error says when the value is not > 0.
+    """
+
+    ref: SignalRef
+    numerator: float
+    requirement: str = "variable step sizing needs it > 0"
+
+    def __post_init__(self) -> None:
+        if not (self.numerator > 0 and self.numerator < float("inf")):
+            raise ScenarioError(f"the variable step's numerator must be finite and > 0, "
+                                f"not {self.numerator}")
+
+
+class StepAlgorithm:
+    """Plan, bus and step sizing of a co-simulation (see the module docstring).
 
     Parameters
     ----------
-    components : sequence of str
-        Component names, in file order (the tie-break of the topological sort).
-    dependencies : mapping
-        Per component, output name -> inputs it depends on directly (``None``: unknown,
-        taken as all inputs).
-    connections : sequence of ConnectionSpec
+    sizing : FixedStep or VariableStep
     mode : {"gauss-seidel", "jacobi"}
+        Exchange order at each communication point (see :mod:`cosim_master.step_plan`).
     """
-    if mode not in ("gauss-seidel", "jacobi"):
-        raise ValueError(f"mode must be 'gauss-seidel' or 'jacobi', not {mode!r}")
-    connected_inputs: dict[str, set[str]] = {c: set() for c in components}
-    for con in connections:
-        connected_inputs[con.end_component].add(con.end_variable)
 
-    def feeds_through(comp: str, inputs: set[str]) -> bool:
-        for deps in dependencies[comp].values():
-            if deps is None and inputs:
-                return True
-            if deps and inputs.intersection(deps):
-                return True
-        return False
+    def __init__(self, sizing: FixedStep | VariableStep, mode: str = "gauss-seidel") -> None:
+        if mode not in ("gauss-seidel", "jacobi"):
+            raise ScenarioError(f"the algorithm must be gauss-seidel or jacobi, not {mode!r}")
+        self.sizing = sizing
+        self.mode = mode
+        self.plan: StepPlan | None = None
+        self.bus = np.zeros(1)
+        self.slot: dict[tuple[str, str], int] = {}
+        self.slot_names: dict[int, str] = {}
 
-    if mode == "jacobi":
-        return StepPlan(tuple(components), (), (), mode)
+    def plan_for(self, components: Mapping[str, Component],
+                 connections: Sequence[ConnectionSpec]) -> StepPlan:
+        """The exchange order of these components (also before :meth:`initialize`)."""
+        deps = {name: c.output_dependencies() for name, c in components.items()}
+        return plan_steps(list(components), deps, connections, self.mode)
 
-    through = [c for c in components if feeds_through(c, connected_inputs[c])]
-    state_only = tuple(c for c in components if c not in through)
-    # Every connection between feedthrough components orders them (so inputs are fresh when
-    # written); only those into an input that feeds through (hard) make an algebraic loop.
-    edges = [con for con in connections
-             if con.start_component in through and con.end_component in through]
-    hard = [e for e in edges if feeds_through(e.end_component, {e.end_variable})]
-    order: list[str] = []
-    breaks: list[ConnectionSpec] = []
-    remaining = list(through)
+    def layout(self, components: Mapping[str, Component],
+               connections: Sequence[ConnectionSpec], exposed: Sequence[SignalRef]) -> None:
+        """Plan the order, lay out the bus and bind every component to its slots.
 
-    def blocked(c: str, among: list[ConnectionSpec]) -> bool:
-        return any(e.end_component == c and e.start_component in remaining for e in among)
+        ``exposed`` outputs get a slot too (recorded, watched by a stop condition, sizing
+        the step), after the connected ones.
+        """
+        if isinstance(self.sizing, VariableStep):
+            for name, c in components.items():
+                if not c.can_handle_variable_step:
+                    raise ScenarioError(f"variable step sizing: component {name!r} cannot "
+                                        "handle a variable communication step size")
+        self.plan = self.plan_for(components, connections)
+        wanted: dict[str, list[str]] = {name: [] for name in components}
 
-    while remaining:
-        ready = ([c for c in remaining if not blocked(c, edges)]
-                 or [c for c in remaining if not blocked(c, hard)])
-        if not ready:
-            # Algebraic loop: break one hard edge that lies on a cycle (inside a strongly
-            # connected component), into its first component in file order.
-            victim = _edge_on_cycle(remaining, hard)
-            breaks.append(victim)
-            hard.remove(victim)
-            edges.remove(victim)
-            continue
-        order.append(ready[0])
-        remaining.remove(ready[0])
-    position = {c: i for i, c in enumerate(order)}
-    # Non-feedthrough inputs whose source is read later: write again once all are read.
-    late = {e.end_component for e in edges
-            if position[e.start_component] >= position[e.end_component]}
-    rewrite = tuple(c for c in order if c in late)
-    return StepPlan(state_only, tuple(order), tuple(breaks), mode, rewrite)
+        def want(component: str, variable: str) -> None:
+            if variable not in wanted[component]:
+                wanted[component].append(variable)
 
+        for con in connections:
+            want(con.start_component, con.start_variable)
+        for ref in exposed:
+            comp = components.get(ref.component)
+            if comp is None or ref.variable not in comp.variables or \
+                    comp.variables[ref.variable].causality != "output":
+                raise ScenarioError(f"{ref} is not an output of the scenario's components")
+            want(ref.component, ref.variable)
+        self.slot = {}
+        for comp_name, names in wanted.items():
+            for name in names:
+                self.slot[(comp_name, name)] = len(self.slot)
+        self.bus = np.zeros(max(len(self.slot), 1))
+        inputs: dict[str, list[tuple[str, int]]] = {name: [] for name in components}
+        for con in connections:
+            inputs[con.end_component].append(
+                (con.end_variable, self.slot[(con.start_component, con.start_variable)]))
+        for name, comp in components.items():
+            outs = wanted[name]
+            comp_inputs = inputs[name]
+            comp.bind(outs, np.array([self.slot[(name, o)] for o in outs], dtype=np.intp),
+                      [i for i, _ in comp_inputs],
+                      np.array([s for _, s in comp_inputs], dtype=np.intp), self.bus)
+        self.slot_names = {s: f"{c}.{v}" for (c, v), s in self.slot.items()}
 
-def _edge_on_cycle(nodes: list[str], edges: list[ConnectionSpec]) -> ConnectionSpec:
-    """An edge of a cycle among ``nodes``: both ends in one strongly connected component."""
-    succ: dict[str, set[str]] = {n: set() for n in nodes}
-    for e in edges:
-        if e.start_component in succ and e.end_component in succ:
-            succ[e.start_component].add(e.end_component)
+    def slot_of(self, ref: SignalRef) -> int:
+        """The bus slot of an exposed or connected output."""
+        try:
+            return self.slot[(ref.component, ref.variable)]
+        except KeyError:
+            raise ScenarioError(f"{ref} is not on the bus (neither connected nor "
+                                "exposed)") from None
 
-    def reach(start: str) -> set[str]:
-        seen, todo = set(), [start]
-        while todo:
-            for m in succ[todo.pop()]:
-                if m not in seen:
-                    seen.add(m)
-                    todo.append(m)
-        return seen
-
-    reachable = {n: reach(n) for n in nodes}  # a handful of components: no Tarjan needed
-    for n in nodes:  # file order
-        # n is on a cycle iff it reaches itself; an edge m -> n lies on a cycle iff n
-        # reaches m (m and n in one strongly connected component).
-        if n in reachable[n]:
-            return next(e for e in edges
-                        if e.end_component == n and e.start_component in reachable[n])
-    raise AssertionError("no ready component but no cycle")  # cannot happen
+    def describe(self) -> str:
+        """The plan and the sizing, for logs."""
+        plan = self.plan.describe() if self.plan is not None else f"{self.mode} stepping"
+        if isinstance(self.sizing, FixedStep):
+            return f"{plan}; fixed step {self.sizing.h:g} s"
+        return f"{plan}; step {self.sizing.numerator:g} / {self.sizing.ref}"

@@ -23,7 +23,7 @@ Command = Callable[[argparse.Namespace], int]
 def _add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a scenario (.ssp) and write results",
                        description="Run an SSP scenario with the co-simulation master and "
-                       "write timeseries.csv, summary.json, AFM images and plots.")
+                       "write the time series, summary.json, AFM images and plots.")
     p.add_argument("ssp", type=Path, help="the .ssp file or an unpacked SSP folder")
     p.add_argument("-p", "--parameter", action="append", default=[], metavar="COMP.VAR=VALUE",
                    help="override a parameter (repeatable); VAR=VALUE sets it in every "
@@ -44,6 +44,12 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="record another output (repeatable)")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
                    help="exchange order at each communication point (default gauss-seidel)")
+    p.add_argument("--kernel", choices=("compiled", "python"), default="compiled",
+                   help="the stepping loop: compiled C over the FMI functions (default; "
+                   "falls back to python, saying so, without a C compiler) or python")
+    p.add_argument("--timeseries", choices=("npy", "csv", "none"), default="npy",
+                   help="time series format: timeseries.npy (default; numpy/pandas read it), "
+                   "timeseries.csv (text, slower), or none")
     p.add_argument("--no-images", action="store_true", help="skip AFM images and plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
@@ -56,7 +62,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         args.ssp, overrides=args.parameter, output_dir=args.output_dir,
         step_size=args.step_size, stop_time=args.stop_time, scans=args.scans,
         tau_step=args.tau_step, record_every=args.record_every, record=args.record,
-        mode=args.algorithm, images=not args.no_images, quiet=args.quiet)
+        mode=args.algorithm, kernel=args.kernel, timeseries=args.timeseries,
+        images=not args.no_images, quiet=args.quiet)
     line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
             f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in {out_dir}")
     if not status.ok:

@@ -15,7 +15,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Component", "VariableInfo", "variables_of"]
+__all__ = ["Component", "Ports", "VariableInfo", "variables_of"]
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,22 @@ class VariableInfo:
     unit: str | None = None
     start: str | None = None
     description: str = ""
+
+
+@dataclass(frozen=True)
+class Ports:
+    """A component's bound variables by direction and type: value references and bus slots.
+
+    Each field is ``(value_references, slots)``: uint32 and int64 arrays of one length, in
+    the order the component exchanges them. A compiled loop moves the values itself.
+    """
+
+    real_out: tuple[np.ndarray, np.ndarray]
+    int_out: tuple[np.ndarray, np.ndarray]
+    bool_out: tuple[np.ndarray, np.ndarray]
+    real_in: tuple[np.ndarray, np.ndarray]
+    int_in: tuple[np.ndarray, np.ndarray]
+    bool_in: tuple[np.ndarray, np.ndarray]
 
 
 def variables_of(model_description: Any) -> dict[str, VariableInfo]:

@@ -28,10 +28,10 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
-from .component import VariableInfo, variables_of
+from .component import Ports, VariableInfo, variables_of
 from .errors import ComponentError, ScenarioError
 
-__all__ = ["FmuComponent"]
+__all__ = ["FmiFunctions", "FmuComponent"]
 
 # pythonfmu's wrapping of a Python exception, which says nothing to a user.
 _PYTHONFMU_PREFIX = re.compile(r"Fatal py exception encountered: \[\w+\] PyObject_CallMethod\s*")
@@ -95,6 +95,15 @@ def _callbacks() -> fmi2CallbackFunctions:
     return _CALLBACKS[0]
 
 
+class FmiFunctions(dict):
+    """Addresses of an instance's per-step FMI functions, by FMI name, and the instance.
+
+    What a compiled loop needs to call the FMU without Python: ``fmi2GetReal``,
+    ``fmi2SetReal``, ``fmi2GetInteger``, ``fmi2SetInteger``, ``fmi2GetBoolean``,
+    ``fmi2SetBoolean``, ``fmi2DoStep`` and ``"instance"`` (the ``fmi2Component``).
+    """
+
+
 class _TypedPort:
     """Bound variables of one non-Real type, copied through a small ctypes array."""
 
@@ -148,6 +157,8 @@ class FmuComponent:
         self._initialized = False
         self._error = False
         self._bus: np.ndarray | None = None
+        self.ports: Ports | None = None
+        self.warnings = 0  # calls that returned fmi2Warning (the run goes on)
 
     # -- description -------------------------------------------------------------------
     def output_dependencies(self) -> dict[str, tuple[str, ...] | None]:
@@ -263,6 +274,38 @@ class FmuComponent:
         self._typed_out: list[tuple[Any, _TypedPort]] = []
         self._typed_in: list[tuple[Any, _TypedPort]] = []
 
+        def port(pairs: Sequence[tuple[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
+            return (np.array([self.variables[n].value_reference for n, _ in pairs],
+                             dtype=np.uint32),
+                    np.array([s for _, s in pairs], dtype=np.int64))
+
+        def typed(pairs: Sequence[tuple[str, Any]], typ: str) -> list[tuple[str, Any]]:
+            return [(n, s) for n, s in pairs if self.variables[n].type == typ]
+
+        all_in = list(zip(inputs, in_slots, strict=True))
+        self.ports = Ports(real_out=port(real_out), int_out=port(typed(other_out, "Integer")),
+                           bool_out=port(typed(other_out, "Boolean")), real_in=port(real_in),
+                           int_in=port(typed(all_in, "Integer")),
+                           bool_in=port(typed(all_in, "Boolean")))
+
+    def fmi_functions(self) -> FmiFunctions:
+        """The instance and the addresses of its per-step FMI functions (after :meth:`setup`)."""
+        if self._fmu is None or self._component is None:
+            raise ScenarioError(f"component {self.name!r}: not instantiated")
+        dll = self._fmu.dll
+        out = FmiFunctions()
+        for name in ("fmi2GetReal", "fmi2SetReal", "fmi2GetInteger", "fmi2SetInteger",
+                     "fmi2GetBoolean", "fmi2SetBoolean", "fmi2DoStep"):
+            out[name] = ctypes.cast(getattr(dll, name), ctypes.c_void_p).value
+        out["instance"] = ctypes.cast(self._component, ctypes.c_void_p).value
+        return out
+
+    def failed(self, call: str, status: int) -> ComponentError:
+        """The error for ``call`` returning ``status`` in a compiled loop (recorded as here)."""
+        self._fatal = self._fatal or status >= 4
+        self._error = self._error or status >= 3
+        return ComponentError(self.name, self._detail(call, status))
+
     def start(self) -> None:
         """Enter and exit initialisation mode; resolve the typed-port FMI functions."""
         get = {"Integer": self._get_integer, "Boolean": self._get_boolean}
@@ -279,14 +322,14 @@ class FmuComponent:
         if self._n_real_out:
             status = self._get_real(self._component, self._real_out_vrs, self._n_real_out,
                                     self._real_out_ptr)
-            if status > 1:
-                self._fail("fmi2GetReal", status)
+            if status:
+                self._check("fmi2GetReal", status)
             if self._real_out_scatter is not None:
                 self._bus[self._real_out_scatter] = self._real_out_buf
         for getter, port in self._typed_out:
             status = getter(self._component, port.vrs, port.n, port.values)
-            if status > 1:
-                self._fail(getter.__name__, status)
+            if status:
+                self._check(getter.__name__, status)
             self._bus[port.slots] = port.view
 
     def write_inputs(self) -> None:
@@ -295,19 +338,19 @@ class FmuComponent:
             np.take(self._bus, self._real_in_slots, out=self._real_in_buf)
             status = self._set_real(self._component, self._real_in_vrs, self._n_real_in,
                                     self._real_in_ptr)
-            if status > 1:
-                self._fail("fmi2SetReal", status)
+            if status:
+                self._check("fmi2SetReal", status)
         for setter, port in self._typed_in:
             port.view[:] = self._bus[port.slots]
             status = setter(self._component, port.vrs, port.n, port.values)
-            if status > 1:
-                self._fail(setter.__name__, status)
+            if status:
+                self._check(setter.__name__, status)
 
     def do_step(self, t: float, h: float) -> None:
         """Advance the FMU from ``t`` to ``t + h``."""
         status = self._do_step(self._component, t, h, 1)
-        if status > 1:
-            self._fail("fmi2DoStep", status)
+        if status:
+            self._check("fmi2DoStep", status)
 
     # -- outside the hot path ----------------------------------------------------------------
     def get_values(self, names: Sequence[str]) -> list[float | int | bool | str]:
@@ -355,6 +398,13 @@ class FmuComponent:
             raise
         except Exception as exc:
             raise ComponentError(self.name, f"{what} failed: {exc}", variable=variable) from exc
+
+    def _check(self, what: str, status: int) -> None:
+        """fmi2Warning: counted, the run goes on; anything worse: raised."""
+        if status == 1:
+            self.warnings += 1
+        else:
+            self._fail(what, status)
 
     def _fail(self, what: str, status: int) -> None:
         self._fatal = self._fatal or status >= 4

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from .algorithm import plan_steps
 from .ssp_loader import component_variables, load
+from .step_plan import plan_steps
 
 __all__ = ["describe_scenario"]
 

@@ -1,7 +1,7 @@
 """``simulate``-style convenience over the step API: load, override, build, observe, run.
 
 One function, configuration in, status out; the pieces it composes stay usable on
-their own (``ssp_loader.load``, ``overrides.apply_overrides``, ``build_execution``,
+their own (``ssp_loader.load``, ``overrides.apply_overrides``, ``build_run``,
 the observers).
 """
 
@@ -11,10 +11,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .execution import RunOptions, build_execution
 from .observers import default_observers
 from .observers.base import Observer, RunStatus
+from .options import RunOptions
 from .overrides import apply_overrides
+from .scan_run import build_run
 from .ssp_loader import load
 
 __all__ = ["run_scenario"]
@@ -23,13 +24,14 @@ __all__ = ["run_scenario"]
 def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path | None = None,
                  step_size: float | None = None, stop_time: float | None = None,
                  scans: int = 1, tau_step: float | None = None, record_every: int = 1,
-                 record: Sequence[str] = (), mode: str = "gauss-seidel", images: bool = True,
-                 quiet: bool = False, observers: Sequence[Observer] | None = None,
+                 record: Sequence[str] = (), mode: str = "gauss-seidel", kernel: str = "compiled",
+                 timeseries: str = "npy", images: bool = True, quiet: bool = False,
+                 observers: Sequence[Observer] | None = None,
                  extra: Mapping[str, Any] | None = None,
                  factories: Mapping[str, Any] | None = None) -> tuple[RunStatus, Path]:
     """Run one scenario and write its results; returns the status and the results folder.
 
-    ``observers`` replaces the standard set (CSV, images, plot, summary, progress).
+    ``observers`` replaces the standard set (time series, images, plot, summary, progress).
     """
     scenario = apply_overrides(load(ssp), overrides)
     out = Path(output_dir) if output_dir is not None else Path("results") / scenario.name
@@ -37,10 +39,11 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
             **(extra or {})}
     options = RunOptions(step_size=step_size, stop_time=stop_time, scans=scans,
                          record_every=record_every, record=tuple(record), tau_step=tau_step,
-                         mode=mode, extra=meta)
-    execution = build_execution(scenario, options, out, factories=factories)
+                         mode=mode, kernel=kernel, output_dir=out, extra=meta)
+    execution = build_run(scenario, options, out, factories=factories)
     if observers is None:
-        observers = default_observers(out, images=images, plot=images, quiet=quiet)
+        observers = default_observers(out, timeseries=timeseries, images=images, plot=images,
+                                      quiet=quiet)
     # The folder is made once the run is accepted (also by the checks after initialisation),
     # so a refused run leaves none; failing to make it refuses the run.
     status = execution.run(observers, on_start=lambda info: info.output_dir.mkdir(

@@ -15,7 +15,8 @@ from .images import AfmImage, AfmImageObserver
 from .plots import ScanRatePlotObserver
 from .progress import ProgressObserver
 from .summary import RunningStats, SummaryObserver
-from .timeseries import TimeSeriesCsvObserver, read_timeseries_csv
+from .timeseries import TimeSeriesCsvObserver, read_timeseries, read_timeseries_csv
+from .timeseries_npy import TimeSeriesNpyObserver
 
 __all__ = [
     "AfmImage",
@@ -28,8 +29,10 @@ __all__ = [
     "ScanRatePlotObserver",
     "SummaryObserver",
     "TimeSeriesCsvObserver",
+    "TimeSeriesNpyObserver",
     "column_indices",
     "default_observers",
+    "read_timeseries",
     "read_timeseries_csv",
     "scan_index",
 ]
@@ -38,7 +41,7 @@ __all__ = [
 def default_observers(
     output_dir: str | Path | None = None,
     *,
-    csv: bool = True,
+    timeseries: str = "npy",
     images: bool = True,
     plot: bool = True,
     summary: bool = True,
@@ -54,9 +57,12 @@ def default_observers(
     ----------
     output_dir : str or Path, optional
         Where every file goes; by default the run's ``info.output_dir``.
-    csv, images, plot, summary, progress : bool, optional
-        Which of ``timeseries.csv``, the AFM images, ``scan_rate.png``, ``summary.json``
-        and the progress report to produce.
+    timeseries : {"npy", "csv", "none"}, optional
+        The time series' format: ``timeseries.npy`` (default: fast, exact, read by numpy
+        and pandas), ``timeseries.csv`` (text, about 10 us per row), or none.
+    images, plot, summary, progress : bool, optional
+        Which of the AFM images, ``scan_rate.png``, ``summary.json`` and the progress
+        report to produce.
     quiet : bool, optional
         Silence the progress report.
     stream : text stream, optional
@@ -69,7 +75,7 @@ def default_observers(
     Returns
     -------
     list of Observer
-        In the order csv, images, plot, summary, progress. The summary comes after the
+        In the order time series, images, plot, summary, progress. The summary comes after the
         slow figure writers, and progress last, so its final line closes the report.
     """
     out = None if output_dir is None else Path(output_dir)
@@ -78,8 +84,12 @@ def default_observers(
         return None if out is None else out / name
 
     observers: list[Observer] = []
-    if csv:
+    if timeseries == "csv":
         observers.append(TimeSeriesCsvObserver(path("timeseries.csv")))
+    elif timeseries == "npy":
+        observers.append(TimeSeriesNpyObserver(path("timeseries.npy")))
+    elif timeseries != "none":
+        raise ValueError(f"the time series format must be npy, csv or none, not {timeseries!r}")
     if images:
         observers.append(AfmImageObserver(resolution=resolution, output_dir=out))
     if plot:

@@ -42,16 +42,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from gsffile import write_gsf
-from matplotlib.figure import Figure
-from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
-from scipy.ndimage import binary_dilation
-from scipy.spatial import QhullError
 
 from ._units import column_length_factor, length_factor
 from .base import Observer, RunInfo, RunStatus, missing_columns, scan_index
 
 __all__ = ["AfmImage", "AfmImageObserver"]
+
+# matplotlib, gsffile and scipy.interpolate are imported where used: a second of start-up
+# that a run without images, or without empty pixels, does not pay.
 
 _REQUIRED = ("p_x", "p_y", "p_z", "e_z")
 _DEFAULT_RESOLUTION = 100  # when the run does not know its number of lines
@@ -164,10 +162,10 @@ class AfmImageObserver(Observer):
         self._res = self._requested_resolution or info.n_lines or _DEFAULT_RESOLUTION
         self._half = info.scan_size / 2.0
         self._pixel = info.scan_size / self._res
-        n_pixels = info.scans * self._res * self._res
-        # Flat (scan, row, column) index: one np.add.at per channel and block.
-        self._sums = np.zeros((len(_CHANNELS), n_pixels))
-        self._counts = np.zeros(n_pixels, dtype=np.int64)
+        # Per scan that samples reached (allocated then, not for every scan asked for):
+        # channel sums and sample counts over the flat (row, column) pixel index.
+        self._sums: dict[int, np.ndarray] = {}
+        self._counts: dict[int, np.ndarray] = {}
         self.samples_outside = 0
         self.samples_nonfinite = 0
 
@@ -194,10 +192,23 @@ class AfmImageObserver(Observer):
         # x == +L/2 exactly would be column `res`; it belongs to the last pixel.
         col = np.minimum(((x + self._half) / self._pixel).astype(np.intp), res - 1)
         row = np.minimum(((y + self._half) / self._pixel).astype(np.intp), res - 1)
-        flat = (scan_index(tau, self._info) * res + row) * res + col
-        for channel in range(len(_CHANNELS)):
-            np.add.at(self._sums[channel], flat, values[channel])
-        np.add.at(self._counts, flat, 1)
+        flat = row * res + col
+        scans = scan_index(tau, self._info)
+        first, last = int(scans[0]), int(scans[-1])
+        # tau does not fall, so a block spans a few consecutive scans.
+        for scan in (range(first, last + 1) if first <= last else np.unique(scans).tolist()):
+            mine = slice(None) if first == last else scans == scan
+            pixels = flat[mine]
+            if len(pixels) == 0:
+                continue
+            if scan not in self._counts:
+                self._sums[scan] = np.zeros((len(_CHANNELS), res * res))
+                self._counts[scan] = np.zeros(res * res, dtype=np.int64)
+            sums = self._sums[scan]
+            for channel in range(len(_CHANNELS)):
+                sums[channel] += np.bincount(pixels, weights=values[channel][mine],
+                                             minlength=res * res)
+            self._counts[scan] += np.bincount(pixels, minlength=res * res)
 
     def finished(self, status: RunStatus) -> None:
         """Fill empty pixels and write a ``.gsf`` and a PNG per channel and scan."""
@@ -205,18 +216,16 @@ class AfmImageObserver(Observer):
         if info is None:
             return
         res = self._res
-        counts = self._counts.reshape(info.scans, res, res)
-        sums = self._sums.reshape(len(_CHANNELS), info.scans, res, res)
         centres = -self._half + (np.arange(res) + 0.5) * self._pixel
         output_dir = self._requested_dir or Path(info.output_dir)
         output_dir.mkdir(parents=True, exist_ok=True)
         self.images = []
-        for scan in range(info.scans):
-            if not counts[scan].any():
-                continue
-            empty = counts[scan] == 0
+        for scan in sorted(self._counts):
+            counts = self._counts[scan].reshape(res, res)
+            sums = self._sums[scan].reshape(len(_CHANNELS), res, res)
+            empty = counts == 0
             with np.errstate(invalid="ignore", divide="ignore"):
-                means = sums[:, scan] / counts[scan]
+                means = sums / counts
             means = _fill_empty(means, empty, centres)
             suffix = "" if info.scans == 1 else f"_scan{scan + 1}"
             for channel, (name, title, label, cmap) in enumerate(_CHANNELS):
@@ -226,7 +235,7 @@ class AfmImageObserver(Observer):
                     scan=scan + 1,
                     values_nm=means[channel],
                     interpolated=empty,
-                    samples=int(counts[scan].sum()),
+                    samples=int(counts.sum()),
                     gsf_path=stem.with_suffix(".gsf"),
                     png_path=stem.with_suffix(".png"),
                 )
@@ -270,10 +279,14 @@ class AfmImageObserver(Observer):
         }
         # '=' and NUL are the only characters a .gsf header cannot hold.
         metadata = {k: str(v).replace("=", "-").replace("\0", "") for k, v in metadata.items()}
+        from gsffile import write_gsf
+
         data = (image.values_nm * length_factor("nm", "m")).astype(np.float32)
         write_gsf(image.gsf_path, data, metadata)
 
     def _write_png(self, image: AfmImage, title: str, label: str, cmap: str) -> None:
+        from matplotlib.figure import Figure
+
         h = self._half
         values = image.values_nm
         limits: dict[str, float] = {}
@@ -316,6 +329,10 @@ def _fill_empty(means: np.ndarray, empty: np.ndarray, centres: np.ndarray) -> np
     out = means.copy()
     if not empty.any() or empty.all():
         return out
+    from scipy.interpolate import LinearNDInterpolator, NearestNDInterpolator
+    from scipy.ndimage import binary_dilation
+    from scipy.spatial import QhullError
+
     # Only filled pixels next to an empty one or on the image border take part: they span
     # the same convex hull and hold every empty pixel's nearest filled one, and Delaunay on
     # a regular grid of all pixels costs seconds at 512 x 512.

@@ -30,7 +30,6 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from .base import Observer, RunInfo, RunStatus
 
@@ -154,6 +153,8 @@ class ScanRatePlotObserver(Observer):
         if info is None:
             return
         tau, values = self.decimated()
+        from matplotlib.figure import Figure  # here: a run without plots does not pay for it
+
         fig = Figure(figsize=(8.0, 6.0), layout="constrained")
         top, bottom = fig.subplots(2, 1, sharex=True)
         for name, panel, label, style in self._signals:

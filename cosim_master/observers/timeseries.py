@@ -27,7 +27,7 @@ import numpy as np
 
 from .base import Observer, RunInfo, RunStatus, column_indices
 
-__all__ = ["TimeSeriesCsvObserver", "read_timeseries_csv"]
+__all__ = ["TimeSeriesCsvObserver", "read_timeseries", "read_timeseries_csv"]
 
 FILE_NAME = "timeseries.csv"
 
@@ -139,3 +139,38 @@ def read_timeseries_csv(path: str | Path) -> tuple[tuple[str, ...], tuple[str, .
     if data.size == 0:
         data = data.reshape(0, len(names))
     return tuple(names), tuple(units), data
+
+
+def read_timeseries(path: str | Path) -> tuple[tuple[str, ...], tuple[str, ...], np.ndarray]:
+    """Read a run's time series, ``timeseries.npy`` or ``timeseries.csv``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file, or a results folder (its ``timeseries.npy``, else ``timeseries.csv``).
+
+    Returns
+    -------
+    names, units : tuple of str
+    data : numpy.ndarray
+        float64, ``(n_rows, n_columns)``.
+    """
+    import json
+
+    path = Path(path)
+    if path.is_dir():
+        npy = path / "timeseries.npy"
+        path = npy if npy.exists() else path / FILE_NAME
+    if path.suffix != ".npy":
+        return read_timeseries_csv(path)
+    table = np.load(path)
+    names = tuple(table.dtype.names or ())
+    data = table.view(np.float64).reshape(len(table), len(names)) if len(names) else \
+        np.zeros((len(table), 0))
+    units_path = path.with_suffix(".json")
+    units: tuple[str, ...] = ("",) * len(names)
+    if units_path.exists():
+        meta = json.loads(units_path.read_text(encoding="utf-8"))
+        if tuple(meta.get("columns", ())) == names:
+            units = tuple(meta["units"])
+    return names, units, np.array(data)

@@ -1,8 +1,9 @@
 """A finished run read back from its folder: time series, summary, and per-line views.
 
-This module's one job is loading: :func:`load_run` reads ``timeseries.csv`` and
-``summary.json`` of one results folder into a :class:`RunData`, whose columns the
-figures and metrics use by name. The time series is decimated (``record_every``);
+This module's one job is loading: :func:`load_run` reads the time series
+(``timeseries.npy`` or ``.csv``) and ``summary.json`` of one results folder into a
+:class:`RunData`, whose columns the figures and metrics use by name. The time series is
+decimated (``record_every``);
 ``L_e``, the moving maximum of ``|e_z|`` over the last line, is computed by the adapter
 at every step, so :meth:`RunData.line_maxima` reads the maximum of a whole line, but at
 the last recorded row before the line end: up to ``record_every - 1`` steps early, its
@@ -20,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cosim_master.observers import read_timeseries_csv
+from cosim_master.observers import read_timeseries
 
 __all__ = ["RunData", "load_run"]
 
@@ -101,7 +102,7 @@ class RunData:
 
 
 def load_run(folder: str | Path) -> RunData:
-    """Read ``timeseries.csv`` and ``summary.json`` of ``folder``.
+    """Read the time series and ``summary.json`` of ``folder``.
 
     Raises
     ------
@@ -109,7 +110,7 @@ def load_run(folder: str | Path) -> RunData:
         Either file is missing (the run did not write a time series).
     """
     folder = Path(folder)
-    names, units, data = read_timeseries_csv(folder / "timeseries.csv")
+    names, units, data = read_timeseries(folder)
     summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     columns = {name: np.ascontiguousarray(data[:, i]) for i, name in enumerate(names)}
     return RunData(folder=folder, columns=columns, units=dict(zip(names, units, strict=True)),

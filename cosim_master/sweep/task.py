@@ -102,7 +102,8 @@ def run_point(point: Point, folder: str | Path) -> PointResult:
     wall0 = time.perf_counter()
     run = point.run
     try:
-        observers = default_observers(folder, csv=run.timeseries, images=run.images,
+        observers = default_observers(folder, timeseries="npy" if run.timeseries else "none",
+                                      images=run.images,
                                       plot=run.images, quiet=True)
         status, _ = run_scenario(
             Path(point.ssp), overrides=point.override_args, output_dir=folder,

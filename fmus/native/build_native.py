@@ -17,9 +17,7 @@ fused multiply-adds), which is what lets the results agree with the Python FMUs.
 from __future__ import annotations
 
 import argparse
-import os
 import platform
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -31,13 +29,13 @@ from pathlib import Path
 from fmpy.validation import validate_fmu
 
 from fmus.fmu_builder import FmuBuildError
+from fmus.native import compiler
 from fmus.native.codegen import NATIVE_SPECS, NativeSpec, generate
+from fmus.native.compiler import CFLAGS
 
 __all__ = ["CFLAGS", "build_native_fmu", "build_native_fmus", "find_compiler", "main",
            "native_platform"]
 
-# -O2 and position-independent; -ffp-contract=off keeps a*b + c two roundings, as in Python.
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra")
 _FIXED_DATE = (1980, 1, 1, 0, 0, 0)
 
 
@@ -53,25 +51,17 @@ def native_platform() -> str | None:
 
 
 def find_compiler() -> str | None:
-    """The C compiler to use: ``$CC``, else ``gcc``, else ``cc``; None if there is none.
+    """The C compiler to use (:func:`fmus.native.compiler.find_compiler`).
 
     Raises
     ------
     FmuBuildError
-        ``$CC`` names a compiler that is not there (a silent fallback would build with
-        another compiler than the one asked for).
+        ``$CC`` names a compiler that is not there.
     """
-    chosen = os.environ.get("CC")
-    if chosen:
-        path = shutil.which(chosen)
-        if path is None:
-            raise FmuBuildError(f"$CC = {chosen!r} is not an executable on the PATH")
-        return path
-    for name in ("gcc", "cc"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
+    try:
+        return compiler.find_compiler()
+    except compiler.CompilerError as exc:
+        raise FmuBuildError(str(exc)) from None
 
 
 def _compile(compiler: str, sources: Path, main_source: str, target: Path) -> str:

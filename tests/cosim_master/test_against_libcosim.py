@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim_master.observers import read_timeseries_csv
+from cosim_master.observers import read_timeseries
 from cosim_master.runner import run_scenario
 
 pytestmark = [pytest.mark.fmu, pytest.mark.libcosim]
@@ -32,7 +32,7 @@ def test_libcosim_and_the_jacobi_master_agree(build_dir: Path, tmp_path: Path,
     status, out = run_scenario(ssp, output_dir=tmp_path, stop_time=STOP, mode="jacobi",
                                images=False, quiet=True)
     assert status.ok, status.reason
-    names, _, data = read_timeseries_csv(out / "timeseries.csv")
+    names, _, data = read_timeseries(out)
     ours = {n: data[:, i] for i, n in enumerate(names)}
     refs = {"tau": "adapter.tau", "eps": "adapter.eps", "e_z": "plant.e_z",
             "p_x": "plant.p_x", "p_y": "plant.p_y", "p_z": "plant.p_z"}

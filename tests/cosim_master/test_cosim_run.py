@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cosim_master.cli import main
-from cosim_master.observers import read_timeseries_csv
+from cosim_master.observers import read_timeseries
 from es_controller_fmu.extremum_seeking import ExtremumSeekingAdapter, scenario_one_es_params
 from plant_models import scenario_one
 from plant_models.closed_loop import ReferenceSimulator
@@ -27,7 +27,7 @@ def reference(adapter, t_end: float | None = None, record_every: int = 1):
 
 
 def load_run(out: Path) -> tuple[dict[str, np.ndarray], dict]:
-    names, _, data = read_timeseries_csv(out / "timeseries.csv")
+    names, _, data = read_timeseries(out)
     summary = json.loads((out / "summary.json").read_text())
     return {n: data[:, i] for i, n in enumerate(names)}, summary
 
@@ -131,8 +131,11 @@ def test_an_output_dir_under_a_file_is_an_error_naming_it(build_dir: Path, tmp_p
 
 @pytest.mark.parametrize(("args", "words"), [
     (["--scans", "0"], "--scans 0 runs until the stop time: give --stop-time"),
-    (["--step-size", "0"], "--step-size must be > 0, not 0.0"),
-    (["--tau-step", "-1"], "--tau-step must be positive, not -1.0"),
+    (["--step-size", "0"], "--step-size must be a finite time > 0 s, not 0.0"),
+    (["--step-size", "inf"], "--step-size must be a finite time > 0 s, not inf"),
+    (["--tau-step", "-1"], "--tau-step must be a finite time > 0 s, not -1.0"),
+    (["--stop-time", "nan"], "--stop-time must be a finite time in s, not nan"),
+    (["--stop-time", "-1"], "--stop-time = -1 s is not after the start time 0 s"),
 ])
 def test_bad_run_options_are_refused_before_anything_is_written(
         build_dir: Path, tmp_path: Path, capsys, args: list[str], words: str) -> None:

@@ -1,16 +1,22 @@
-"""The master's stepping loop, on mock components with analytic results."""
+"""The master's stepping loop, on mock components with analytic results.
+
+Every test runs twice: with the compiled kernel (the mock components are called back from
+it) and with the Python loop.
+"""
 
 from __future__ import annotations
 
 import math
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cosim_master.execution import Execution, RunOptions
 from cosim_master.observers.base import Observer, RunInfo, RunStatus
+from cosim_master.options import RunOptions
+from cosim_master.scan_run import ScanRun
 from cosim_master.scenario import (
     ComponentSpec,
     ConnectionSpec,
@@ -21,6 +27,17 @@ from cosim_master.scenario import (
 from tests.cosim_master.mock_component import MockComponent
 
 H = 1e-3
+KERNEL = "compiled"
+
+
+@pytest.fixture(autouse=True, params=["compiled", "python"])
+def kernel(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    monkeypatch.setattr(sys.modules[__name__], "KERNEL", request.param)
+    return request.param
+
+
+def opts(**kwargs: object) -> RunOptions:
+    return RunOptions(kernel=KERNEL, **kwargs)  # type: ignore[arg-type]
 
 
 class Recorder(Observer):
@@ -89,7 +106,7 @@ def system(*components: MockComponent, tau_end_role: bool = True) -> Scenario:
 def run(options: RunOptions | None = None, *, tmp_path: Path, comps=None,
         observers=None, **kw) -> tuple[RunStatus, Recorder, dict]:
     comps = comps or [adapter(), scan(), integrator()]
-    ex = Execution(system(*comps, **kw), {c.name: c for c in comps}, options or RunOptions(),
+    ex = ScanRun(system(*comps, **kw), {c.name: c for c in comps}, options or opts(),
                    tmp_path)
     rec = Recorder()
     status = ex.run([rec, *(observers or [])])
@@ -114,7 +131,7 @@ def test_gauss_seidel_gives_the_sampled_data_solution(tmp_path: Path) -> None:
 
 
 def test_jacobi_delays_the_feedthrough_by_one_step(tmp_path: Path) -> None:
-    status, _, comps = run(RunOptions(mode="jacobi"), tmp_path=tmp_path)
+    status, _, comps = run(opts(mode="jacobi"), tmp_path=tmp_path)
     k = status.steps
     # r_j = 2 tau_{j-1}: y_k = sum_{j=1}^{k-1} (j - 1) h^2 = 0.5 h^2 (k - 1)(k - 2)
     assert comps["integrator"].state["y"] == pytest.approx(0.5 * H * H * (k - 1) * (k - 2),
@@ -122,7 +139,7 @@ def test_jacobi_delays_the_feedthrough_by_one_step(tmp_path: Path) -> None:
 
 
 def test_record_every_keeps_the_last_row(tmp_path: Path) -> None:
-    status, rec, _ = run(RunOptions(record_every=7), tmp_path=tmp_path)
+    status, rec, _ = run(opts(record_every=7), tmp_path=tmp_path)
     table = rec.table()
     assert table.shape[0] == status.steps // 7 + 1 + (status.steps % 7 != 0)
     assert table[-1, 0] == pytest.approx(status.t_end)
@@ -130,13 +147,13 @@ def test_record_every_keeps_the_last_row(tmp_path: Path) -> None:
 
 
 def test_several_scans_run_k_times_longer(tmp_path: Path) -> None:
-    status, rec, _ = run(RunOptions(scans=3), tmp_path=tmp_path)
+    status, rec, _ = run(opts(scans=3), tmp_path=tmp_path)
     assert status.tau_end == pytest.approx(3.0)
     assert rec.info.tau_end == pytest.approx(3.0)
 
 
 def test_stop_time_ends_the_run_early(tmp_path: Path) -> None:
-    status, _, _ = run(RunOptions(stop_time=0.25), tmp_path=tmp_path)
+    status, _, _ = run(opts(stop_time=0.25), tmp_path=tmp_path)
     assert status.ok and status.reason == "stop time reached"
     assert status.steps == 250
     assert status.t_end == pytest.approx(0.25)
@@ -145,7 +162,7 @@ def test_stop_time_ends_the_run_early(tmp_path: Path) -> None:
 def test_tau_uniform_mode_advances_tau_by_a_fixed_amount(tmp_path: Path) -> None:
     comps = [adapter(eps_of_tau=lambda tau: 0.5 + 0.25 * math.sin(7.0 * tau)), scan(),
              integrator()]
-    status, rec, _ = run(RunOptions(tau_step=1e-3), tmp_path=tmp_path, comps=comps)
+    status, rec, _ = run(opts(tau_step=1e-3), tmp_path=tmp_path, comps=comps)
     tau = rec.table()[:, 1]
     np.testing.assert_allclose(np.diff(tau), 1e-3, rtol=1e-9)
     assert status.steps == 1000
@@ -189,7 +206,7 @@ def test_an_observer_that_raises_is_detached_and_the_run_goes_on(tmp_path: Path,
             raise AssertionError("a detached observer is not finished")
 
     broken = Broken()
-    status, rec, _ = run(RunOptions(block_rows=100), tmp_path=tmp_path, observers=[broken])
+    status, rec, _ = run(opts(block_rows=100), tmp_path=tmp_path, observers=[broken])
     assert status.ok
     assert rec.status is status
     assert len(rec.rows) > 1 and broken.calls == 1  # detached after its first failure
@@ -204,11 +221,16 @@ def test_a_run_without_an_end_is_refused(tmp_path: Path) -> None:
         run(tmp_path=tmp_path, tau_end_role=False)
 
 
-def test_a_scan_length_of_nan_ends_as_a_failure_that_observers_see(tmp_path: Path) -> None:
-    """Found only in the loop, after the observers started: they are finished, not left."""
-    status, rec, _ = run(tmp_path=tmp_path, comps=[adapter(), scan(math.nan), integrator()])
-    assert not status.ok and "cannot tell when the run ends" in status.reason
-    assert rec.status is status and status.error["message"] == status.reason
+def test_a_scan_length_of_nan_is_refused_before_the_observers_start(tmp_path: Path) -> None:
+    """Known once initialised, before the first step: a refusal, no observer started."""
+    from cosim_master.errors import ScenarioError
+
+    comps = [adapter(), scan(math.nan), integrator()]
+    rec = Recorder()
+    with pytest.raises(ScenarioError, match="cannot tell when the run ends"):
+        ScanRun(system(*comps), {c.name: c for c in comps}, opts(), tmp_path).run([rec])
+    assert rec.info is None and rec.status is None
+    assert all(c.ended for c in comps)
 
 
 def test_any_exception_after_the_observers_started_gives_a_failed_status(
@@ -228,19 +250,29 @@ def test_any_exception_after_the_observers_started_gives_a_failed_status(
 
 
 @pytest.mark.parametrize(("options", "words"), [
-    (RunOptions(tau_step=-1.0), "--tau-step must be positive"),
-    (RunOptions(tau_step=0.0), "--tau-step must be positive"),
-    (RunOptions(step_size=0.0), "--step-size must be > 0, not 0.0"),
-    (RunOptions(step_size=-1.0), "--step-size must be > 0, not -1.0"),
-    (RunOptions(scans=0), "--scans 0 runs until the stop time: give --stop-time"),
-])
+    ({"tau_step": -1.0}, "--tau-step must be a finite time > 0 s, not -1.0"),
+    ({"tau_step": 0.0}, "--tau-step must be a finite time > 0 s, not 0.0"),
+    ({"tau_step": math.inf}, "--tau-step must be a finite time > 0 s, not inf"),
+    ({"step_size": 0.0}, "--step-size must be a finite time > 0 s, not 0.0"),
+    ({"step_size": -1.0}, "--step-size must be a finite time > 0 s, not -1.0"),
+    ({"step_size": math.inf}, "--step-size must be a finite time > 0 s, not inf"),
+    ({"step_size": math.nan}, "--step-size must be a finite time > 0 s, not nan"),
+    ({"stop_time": math.nan}, "--stop-time must be a finite time in s, not nan"),
+    ({"stop_time": -math.inf}, "--stop-time must be a finite time in s, not -inf"),
+    ({"stop_time": -1.0}, "--stop-time = -1 s is not after the start time 0 s"),
+    ({"stop_time": 0.0}, "--stop-time = 0 s is not after the start time 0 s"),
+    ({"scans": 0}, "--scans 0 runs until the stop time: give --stop-time"),
+    ({"scans": -1}, "--scans must be an integer >= 0, not -1"),
+    ({"record_every": 0}, "--record-every must be an integer >= 1, not 0"),
+], ids=lambda v: str(v) if isinstance(v, dict) else None)
 def test_bad_options_are_refused_before_any_observer_starts(
-        tmp_path: Path, options: RunOptions, words: str) -> None:
+        tmp_path: Path, options: dict, words: str) -> None:
     from cosim_master.errors import ScenarioError
 
     comps = [adapter(), scan(), integrator()]
     with pytest.raises(ScenarioError, match=re.escape(words)):
-        Execution(system(*comps), {c.name: c for c in comps}, options, tmp_path)
+        ScanRun(system(*comps), {c.name: c for c in comps}, opts(**options), tmp_path)
+    assert not tmp_path.joinpath("summary.json").exists()
 
 
 def test_tau_uniform_stepping_needs_variable_step_components(tmp_path: Path) -> None:
@@ -249,12 +281,12 @@ def test_tau_uniform_stepping_needs_variable_step_components(tmp_path: Path) -> 
     comps = [adapter(), scan(), integrator()]
     comps[2].can_handle_variable_step = False
     with pytest.raises(ScenarioError, match="'integrator' cannot handle a variable"):
-        Execution(system(*comps), {c.name: c for c in comps}, RunOptions(tau_step=1e-3),
+        ScanRun(system(*comps), {c.name: c for c in comps}, opts(tau_step=1e-3),
                   tmp_path)
 
 
 def test_scans_0_runs_to_the_stop_time_with_no_scan_length(tmp_path: Path) -> None:
-    status, rec, _ = run(RunOptions(scans=0, stop_time=0.5),
+    status, rec, _ = run(opts(scans=0, stop_time=0.5),
                          tmp_path=tmp_path, comps=[adapter(), scan(0.1), integrator()])
     assert status.ok and status.reason == "stop time reached" and status.steps == 500
     assert math.isnan(rec.info.tau_end) and not rec.info.tau_end_known
@@ -262,7 +294,7 @@ def test_scans_0_runs_to_the_stop_time_with_no_scan_length(tmp_path: Path) -> No
 
 
 def test_a_repeated_record_gives_one_column(tmp_path: Path) -> None:
-    status, rec, _ = run(RunOptions(record=("integrator.y", "scan.r", "integrator.y")),
+    status, rec, _ = run(opts(record=("integrator.y", "scan.r", "integrator.y")),
                          tmp_path=tmp_path)
     assert status.ok
     assert rec.info.names[-2:] == ("integrator.y", "scan.r")
@@ -270,7 +302,7 @@ def test_a_repeated_record_gives_one_column(tmp_path: Path) -> None:
 
 def test_tau_uniform_stepping_ends_on_the_stop_time(tmp_path: Path) -> None:
     # eps = 0.5: h = 2e-3 would step past the stop time 1e-3
-    status, rec, _ = run(RunOptions(tau_step=1e-3, stop_time=1e-3), tmp_path=tmp_path)
+    status, rec, _ = run(opts(tau_step=1e-3, stop_time=1e-3), tmp_path=tmp_path)
     assert status.ok and status.reason == "stop time reached"
     assert status.t_end == 1e-3 and status.steps == 1
     assert rec.table()[-1, 0] == 1e-3
@@ -279,7 +311,7 @@ def test_tau_uniform_stepping_ends_on_the_stop_time(tmp_path: Path) -> None:
 @pytest.mark.parametrize("eps", [0.0, -0.5])
 def test_tau_uniform_stepping_refuses_eps_at_or_below_zero(tmp_path: Path,
                                                            eps: float) -> None:
-    status, rec, _ = run(RunOptions(tau_step=1e-3), tmp_path=tmp_path,
+    status, rec, _ = run(opts(tau_step=1e-3), tmp_path=tmp_path,
                          comps=[adapter(eps), scan(), integrator()])
     assert not status.ok and status.steps == 0
     assert status.error["component"] == "adapter" and status.error["variable"] == "eps"
@@ -300,7 +332,7 @@ def test_progress_before_the_first_step_is_at_the_start_time(tmp_path: Path) -> 
                                              out=lambda s, i: {"y": 0.0})]
     sc = replace(system(*comps), experiment=ExperimentSpec(2.5, None, H))
     rec = Recorder()
-    status = Execution(sc, {c.name: c for c in comps}, RunOptions(), tmp_path).run([rec])
+    status = ScanRun(sc, {c.name: c for c in comps}, opts(), tmp_path).run([rec])
     assert not status.ok and status.t_end == 2.5 and status.error["t"] == 2.5
 
 
@@ -313,11 +345,11 @@ def test_the_rate_limit_refuses_a_nan_eps_max(tmp_path: Path) -> None:
     sc = system(*comps)
     sc = replace(sc, signals={**sc.signals, "eps_max": SignalRef("adapter", "eps_max"),
                               "eps_bar": SignalRef("xy", "eps_bar")})
-    ex = Execution(sc, {c.name: c for c in comps}, RunOptions(), tmp_path)
-    ex._check_rate_limit({"eps_max": 0.1, "eps_bar": 0.2})
+    ex = ScanRun(sc, {c.name: c for c in comps}, opts(), tmp_path)
+    ex.supervisor.check_rate_limit({"eps_max": 0.1, "eps_bar": 0.2})
     for eps_max in (0.2, math.nan):
         with pytest.raises(ScenarioError, match="is not below the stability limit"):
-            ex._check_rate_limit({"eps_max": eps_max, "eps_bar": 0.2})
+            ex.supervisor.check_rate_limit({"eps_max": eps_max, "eps_bar": 0.2})
 
 
 def _bare(*components: MockComponent, cons: tuple[ConnectionSpec, ...],
@@ -354,11 +386,11 @@ def test_an_input_without_feedthrough_steps_with_the_current_value(
     # cycle: a takes b.z (a -> b -> a through the non-feedthrough w); else a takes s.x
     cons = (ConnectionSpec("s", "x", "b", "v"), ConnectionSpec("a", "y", "b", "w"),
             ConnectionSpec("b" if cycle else "s", "z" if cycle else "x", "a", "u"))
-    ex = Execution(_bare(b, a, s_, cons=cons, tau=SignalRef("s", "tau")),
-                   {c.name: c for c in (b, a, s_)}, RunOptions(stop_time=5 * H), tmp_path)
+    ex = ScanRun(_bare(b, a, s_, cons=cons, tau=SignalRef("s", "tau")),
+                   {c.name: c for c in (b, a, s_)}, opts(stop_time=5 * H), tmp_path)
     status = ex.run([])
     assert status.ok and status.steps == 5
-    assert ex.plan.jacobi_breaks == ()
+    assert ex.execution.algorithm.plan.jacobi_breaks == ()
     assert seen == [0.0, 1.0, 2.0, 3.0, 4.0]
 
 
@@ -371,9 +403,9 @@ def test_a_nan_is_blamed_on_the_component_read_first(tmp_path: Path) -> None:
                                         "tau": 0.5 * s["n"]},
                       step=lambda s, i, t, h: s.update(n=s["n"] + 1))
     cons = (ConnectionSpec("a", "y", "b", "v"),)
-    ex = Execution(_bare(b, a, cons=cons, tau=SignalRef("a", "tau")),
-                   {"b": b, "a": a}, RunOptions(stop_time=1.0, record=("b.z",)), tmp_path)
-    assert ex.slot[("b", "z")] < ex.slot[("a", "y")]
+    ex = ScanRun(_bare(b, a, cons=cons, tau=SignalRef("a", "tau")),
+                   {"b": b, "a": a}, opts(stop_time=1.0, record=("b.z",)), tmp_path)
+    assert ex.execution.algorithm.slot[("b", "z")] < ex.execution.algorithm.slot[("a", "y")]
     status = ex.run([])
     assert not status.ok
     assert status.error["component"] == "a" and status.error["variable"] == "y"
@@ -408,11 +440,11 @@ def test_the_files_stop_time_does_not_cut_a_scan_short(tmp_path: Path) -> None:
 
     comps = [adapter(), scan(), integrator()]
     sc = replace(system(*comps), experiment=ExperimentSpec(0.0, 0.1, H))
-    status = Execution(sc, {c.name: c for c in comps}, RunOptions(), tmp_path).run([])
+    status = ScanRun(sc, {c.name: c for c in comps}, opts(), tmp_path).run([])
     assert status.ok and status.reason == "scan complete"
     assert status.tau_end >= 1.0 and status.t_end > 1.9
     # without a scan length the file's stop time ends the run
     comps = [adapter(), scan(), integrator()]
     sc = replace(system(*comps, tau_end_role=False), experiment=ExperimentSpec(0.0, 0.1, H))
-    status = Execution(sc, {c.name: c for c in comps}, RunOptions(), tmp_path).run([])
+    status = ScanRun(sc, {c.name: c for c in comps}, opts(), tmp_path).run([])
     assert status.reason == "stop time reached" and status.t_end == pytest.approx(0.1)

@@ -18,6 +18,7 @@ from cosim_master.observers import (
     ScanRatePlotObserver,
     SummaryObserver,
     TimeSeriesCsvObserver,
+    TimeSeriesNpyObserver,
     default_observers,
     scan_index,
 )
@@ -134,12 +135,12 @@ def test_default_set_writes_every_result(tmp_path):
     stream = io.StringIO()
     observers = default_observers(stream=stream, resolution=16)
     assert [type(o) for o in observers] == [
-        TimeSeriesCsvObserver, AfmImageObserver, ScanRatePlotObserver, SummaryObserver,
+        TimeSeriesNpyObserver, AfmImageObserver, ScanRatePlotObserver, SummaryObserver,
         ProgressObserver]
     feed(observers, info, raster_rows(info, surface))
     written = {p.name for p in tmp_path.iterdir()}
-    assert written == {"timeseries.csv", "topography.gsf", "topography.png", "deflection.gsf",
-                       "deflection.png", "scan_rate.png", "summary.json"}
+    assert written == {"timeseries.npy", "timeseries.json", "topography.gsf", "topography.png",
+                       "deflection.gsf", "deflection.png", "scan_rate.png", "summary.json"}
     assert "scan complete" in stream.getvalue()
     assert observers[1].images[0].values_nm.shape == (16, 16)
 
@@ -148,10 +149,10 @@ def test_default_set_writes_where_it_is_told(tmp_path):
     info = make_info(tmp_path / "info_dir", n_lines=10)
     feed(default_observers(tmp_path / "elsewhere", quiet=True), info,
          raster_rows(info, surface))
-    assert len(list((tmp_path / "elsewhere").iterdir())) == 7
+    assert len(list((tmp_path / "elsewhere").iterdir())) == 8  # timeseries.json too
     assert not (tmp_path / "info_dir").exists()
 
 
 def test_default_set_can_be_trimmed():
-    observers = default_observers(csv=False, images=False, plot=False, quiet=True)
+    observers = default_observers(timeseries="none", images=False, plot=False, quiet=True)
     assert [type(o) for o in observers] == [SummaryObserver, ProgressObserver]

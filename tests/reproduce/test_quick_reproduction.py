@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from cosim_master.observers import read_timeseries_csv
+from cosim_master.observers import read_timeseries
 from cosim_master.reproduce import FIGURES, ReproduceConfig, add_reproduce_command, reproduce
 
 pytestmark = [pytest.mark.slow, pytest.mark.fmu]
@@ -54,7 +54,7 @@ def runs(quick: Path) -> dict[str, dict[str, str]]:
 
 
 def series(row: dict[str, str]) -> dict[str, np.ndarray]:
-    names, _, data = read_timeseries_csv(Path(row["folder"]) / "timeseries.csv")
+    names, _, data = read_timeseries(Path(row["folder"]))
     return {name: data[:, i] for i, name in enumerate(names)}
 
 

@@ -81,7 +81,7 @@ def test_sweep_runs_on_two_workers_then_skips_everything(spec_file: Path, tmp_pa
         point = json.loads((Path(row["folder"]) / "point.json").read_text())
         assert point["key"] == row["key"] and point["status"] == "ok"
         assert f"adapter.e_z_star={row['adapter.e_z_star']}" in point["overrides"]
-        assert (Path(row["folder"]) / "timeseries.csv").exists()
+        assert (Path(row["folder"]) / "timeseries.npy").exists()
     for row in by_status["failed"]:
         assert row["adapter.eps_hat0"] == "0.05" and "eps_hat0" in row["error"]
     pids = {json.loads((Path(r["folder"]) / "point.json").read_text())["pid"]

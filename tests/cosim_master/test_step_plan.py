@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from cosim_master.algorithm import plan_steps
 from cosim_master.scenario import ConnectionSpec
+from cosim_master.step_plan import plan_steps
 
 
 def con(a: str, b: str) -> ConnectionSpec:

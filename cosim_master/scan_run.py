@@ -1,0 +1,225 @@
+"""One scan run: a scenario's execution under its scan supervisor, with its observers.
+
+This module's one job is the composition ``cosim run`` (and ``cosim hil``) performs:
+build the :class:`~cosim_master.execution.Execution` from a parsed scenario, let the
+:class:`~cosim_master.supervisor.ScanSupervisor` tell it what a scan is, initialise,
+refuse what must be refused before the first step, start the observers, simulate until
+the scan ends, and always end the components and finish the observers, so that what was
+recorded stays on disk and ``summary.json`` says how the run ended.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from .component import Component
+from .errors import ComponentError, ScenarioError
+from .execution import Execution
+from .fmu_component import FmuComponent
+from .observers.base import Observer, RunInfo, RunStatus
+from .options import RunOptions
+from .scenario import Scenario
+from .supervisor import ScanSupervisor
+
+__all__ = ["RunOptions", "ScanRun", "build_run"]
+
+_STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+
+
+class ScanRun:
+    """A scenario ready to run (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    components : Mapping of str to Component
+        One per scenario component, not yet set up.
+    options : RunOptions
+    output_dir : Path, optional
+        Default: ``options.output_dir``, else ``results/<scenario>``.
+    """
+
+    def __init__(self, scenario: Scenario, components: Mapping[str, Component],
+                 options: RunOptions, output_dir: Path | None = None) -> None:
+        self.scenario = scenario
+        self.options = options
+        out = output_dir if output_dir is not None else options.output_dir
+        self.output_dir = Path(out) if out is not None else Path("results") / scenario.name
+        self.supervisor = ScanSupervisor(scenario, components, options)
+        self.execution = Execution(components, scenario.connections,
+                                   self.supervisor.algorithm(),
+                                   start_time=scenario.experiment.start_time,
+                                   kernel=options.kernel)
+        self.supervisor.attach(self.execution)
+        self.execution.set_pacer(options.pacer)
+        self.execution.layout()  # refusals (unknown variables, ...) before anything starts
+        self._initialized = False
+
+    @property
+    def components(self) -> dict[str, Component]:
+        """The components by name."""
+        return self.execution.components
+
+    def request_stop(self, reason: str) -> None:
+        """Stop at the next step boundary, as Ctrl-C does (any thread, signal handlers)."""
+        self.execution.request_stop(reason)
+
+    def setup(self, start_values: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+        """Instantiate every component and apply the scenario's parameter values."""
+        values = {c.name: {k: v.value for k, v in c.parameters.items()}
+                  for c in self.scenario.components}
+        for name, extra in self.supervisor.start_values().items():
+            values.setdefault(name, {}).update(extra)
+        for name, extra in (start_values or {}).items():
+            values.setdefault(name, {}).update(extra)
+        self.execution.setup(values, self.options.stop_time)
+
+    def initialize(self) -> None:
+        """Lay out the bus and finish initialisation of every component."""
+        self.execution.initialize()
+        self._initialized = True
+
+    def run_info(self, scan: Mapping[str, Any]) -> RunInfo:
+        """The description handed to observers (the stepping loop that runs included)."""
+        info = self.supervisor.run_info(scan, self.output_dir)
+        return replace(info, extra={**info.extra, "kernel": self.execution.kernel})
+
+    def run(self, observers: Sequence[Observer] = (),
+            on_start: Callable[[RunInfo], None] | None = None, *,
+            preflight: Callable[[], None] | None = None,
+            judge: Callable[[RunStatus], RunStatus] | None = None) -> RunStatus:
+        """Set up, initialise and step until the scan ends; always ends the components.
+
+        A component failure while setting up, or any failure while stepping, gives a
+        failed status (never an exception); every observer is finished either way, so
+        what was recorded stays on disk and ``summary.json`` says how the run ended. A
+        refusal before the observers start (a scenario error, such as ``eps_max`` not
+        below ``eps_bar``, ``preflight`` raising, or ``on_start`` raising) is raised and
+        writes nothing. ``preflight`` runs once everything is initialised, just before the
+        first step (the HIL rate check); ``judge`` may turn the final status into a
+        failure before the observers see it (real time not held).
+        """
+        wall0 = time.perf_counter()
+        exe = self.execution
+        for obs in observers:
+            exe.add_observer(obs)
+        info: RunInfo | None = None
+        started = False
+        restore = self._catch_interrupts()
+        try:
+            try:
+                if not self._initialized:
+                    self.setup()
+                    self.initialize()
+                scan = self.supervisor.scan_info()
+                self.supervisor.check_rate_limit(scan)
+                self.supervisor.check_length(scan)
+                t_stop = self.supervisor.arm(exe, scan)
+                if preflight is not None:
+                    preflight()
+                info = self.run_info(scan)
+            except ComponentError:
+                info = self.run_info({})  # tell observers what we know, then fail
+                raise
+            finally:
+                if info is not None:
+                    if on_start is not None:
+                        on_start(info)
+                    exe.notify("simulation_initialized", info)
+                    started = True
+            reason = exe.simulate_until(t_stop)
+            status = self._status(True, reason, wall0)
+        except ComponentError as exc:
+            tau = exe.progress
+            err = exc.located(exe.t, None if math.isnan(tau) else tau)
+            status = self._status(False, str(err), wall0, err.as_dict())
+        except KeyboardInterrupt:
+            reason = exe.stop_reason or "interrupted"
+            message = "interrupted by the user" if reason == "interrupted" else reason
+            status = self._status(False, reason, wall0, self._where(message))
+        except Exception as exc:
+            if not started:
+                raise  # refused before the observers started: nothing to finish
+            # Observers are running: whatever failed, they finish and the summary says so.
+            message = str(exc) if isinstance(exc, ScenarioError) else \
+                f"{type(exc).__name__}: {exc}"
+            status = self._status(False, message, wall0, self._where(message))
+        finally:
+            restore()
+            exe.end()
+        if judge is not None and started:
+            status = judge(status)
+        if started:
+            exe.notify("finished", status)
+        return status
+
+    def _where(self, message: str) -> dict[str, Any]:
+        exe = self.execution
+        tau = exe.progress
+        return {"component": None, "variable": None, "t": exe.t,
+                "tau": None if math.isnan(tau) else tau, "message": message}
+
+    def _status(self, ok: bool, reason: str, wall0: float,
+                error: dict[str, Any] | None = None) -> RunStatus:
+        exe = self.execution
+        return RunStatus(ok=ok, reason=reason, steps=exe.k, t_end=exe.t, tau_end=exe.progress,
+                         wall_time_s=time.perf_counter() - wall0, error=error)
+
+    def _catch_interrupts(self) -> Callable[[], None]:
+        """Turn Ctrl-C, SIGTERM and SIGHUP into a stop at the next step; returns the undo.
+
+        Raised by the default handler, the ``KeyboardInterrupt`` could land inside an
+        FMU's Python code and come back as ``fmi2Fatal``. A second Ctrl-C interrupts at
+        once. A pacer (hardware in the loop) brings its own handling.
+        """
+        if self.options.pacer is not None or threading.current_thread() is not \
+                threading.main_thread():
+            return lambda: None
+        exe = self.execution
+
+        def request_stop(signum: int, frame: Any) -> None:
+            if exe.stop_reason is not None and signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            name = signal.Signals(signum).name
+            exe.request_stop("interrupted" if name == "SIGINT" else f"stopped by {name}")
+
+        previous = {}
+        for name in _STOP_SIGNALS:
+            number = getattr(signal, name, None)
+            if number is None:
+                continue
+            handler = signal.getsignal(number)
+            if name == "SIGHUP" and handler == signal.SIG_IGN:
+                continue  # nohup: hanging up is not a reason to stop
+            previous[number] = signal.signal(number, request_stop)
+
+        def undo() -> None:
+            for number, handler in previous.items():
+                signal.signal(number, handler)
+
+        return undo
+
+
+def build_run(scenario: Scenario, options: RunOptions | None = None,
+              output_dir: Path | None = None,
+              factories: Mapping[str, Callable[[str, Path], Component]] | None = None
+              ) -> ScanRun:
+    """Instantiate the components of ``scenario`` (FMUs unless ``factories`` says otherwise).
+
+    ``factories`` maps component names to constructors that replace the FMU (the
+    hardware-in-the-loop master puts a DAQ driver where the plant was).
+    """
+    options = options or RunOptions()
+    factories = factories or {}
+    components: dict[str, Component] = {}
+    for spec in scenario.components:
+        make = factories.get(spec.name, FmuComponent)
+        components[spec.name] = make(spec.name, spec.source)
+    return ScanRun(scenario, components, options, output_dir)
