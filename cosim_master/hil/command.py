@@ -8,6 +8,7 @@ runner is imported when the command runs.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -54,9 +55,19 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
                    help="the virtual DAQ spins this long for a command, then sleeps in a "
                    "futex (default two steps; 0 frees a core on a busy machine, at about "
                    "40 us per step)")
+    g.add_argument("--watchdog", type=float, default=None, metavar="S",
+                   help="no command for S s drives the outputs safe, as a hardware watchdog "
+                   "does (default 0.01; off with --deadline inf; 0: off)")
     g = p.add_argument_group("deadlines")
-    g.add_argument("--deadline-policy", choices=("continue", "stop"), default="continue",
-                   help="on deadline misses: continue and count (default), or stop in the "
+    g.add_argument("--max-late-fraction", type=float, default=0.001, metavar="F",
+                   help="a run with more late steps than this fraction ends not ok: real "
+                   "time not held (default 0.001)")
+    g.add_argument("--rate-check", type=float, default=0.2, metavar="S",
+                   help="a paced warm-up of S s before the first step refuses a rate this "
+                   "machine cannot hold now, naming the rate it holds (default 0.2; 0: off)")
+    g.add_argument("--deadline-policy", choices=("continue", "stop"), default=None,
+                   help="on deadline misses: continue and count (default with sim), or stop "
+                   "(default with nidaqmx) in the "
                    "safe state after --max-consecutive-misses in a row")
     g.add_argument("--max-consecutive-misses", type=int, default=10, metavar="K",
                    help="with --deadline-policy stop (default 10)")
@@ -81,6 +92,11 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--record-every", type=int, default=1, metavar="K")
     g.add_argument("--record", action="append", default=[], metavar="COMP.VAR",
                    help="record another output (repeatable); plant.lateness always is")
+    g.add_argument("--kernel", choices=("compiled", "python"), default="compiled",
+                   help="the stepping loop (default compiled: pacing and the virtual DAQ "
+                   "exchange in C)")
+    g.add_argument("--timeseries", choices=("npy", "csv", "none"), default="npy",
+                   help="time series format (default timeseries.npy)")
     g.add_argument("--no-images", action="store_true", help="skip AFM images and plots")
     g.add_argument("--quiet", action="store_true", help="no progress or timing report")
 
@@ -119,7 +135,7 @@ def options_from_args(args: argparse.Namespace) -> Any:
             ("--latency", args.latency, 0), ("--deadline", args.deadline, None),
             ("--real-time-factor", args.real_time_factor, 1.0),
             ("--sim-plant", args.sim_plant, "ssp"), ("--sim-spin", args.sim_spin, None),
-            ("--catch-up", args.catch_up, False))
+            ("--catch-up", args.catch_up, False), ("--watchdog", args.watchdog, None))
             if value != default]
         if given:
             raise ScenarioError(f"{', '.join(given)}: only for the virtual DAQ (--daq sim); "
@@ -128,9 +144,10 @@ def options_from_args(args: argparse.Namespace) -> Any:
         sim = SimOptions(bits=args.quantisation_bits, noise_volts=noise_volts, noise=noise,
                          latency=args.latency, deadline=args.deadline, seed=args.seed,
                          real_time_factor=args.real_time_factor, spin=args.sim_spin,
-                         catch_up=args.catch_up)
-        policy = DeadlinePolicy(stop_after=args.max_consecutive_misses
-                                if args.deadline_policy == "stop" else None,
+                         catch_up=args.catch_up, watchdog=args.watchdog)
+        stop = args.deadline_policy == "stop" or (args.deadline_policy is None and
+                                                  args.daq == "nidaqmx")
+        policy = DeadlinePolicy(stop_after=args.max_consecutive_misses if stop else None,
                                 warmup=args.warmup)
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
@@ -142,7 +159,9 @@ def options_from_args(args: argparse.Namespace) -> Any:
         step_size=args.step_size, stop_time=args.stop_time, scans=args.scans,
         record_every=args.record_every, record=tuple(args.record),
         images=not args.no_images, quiet=args.quiet, timeout=args.timeout,
-        software_timed=args.software_timed)
+        software_timed=args.software_timed, kernel=args.kernel,
+        max_late_fraction=args.max_late_fraction, rate_check=args.rate_check,
+        timeseries=args.timeseries)
 
 
 def hil_command(args: argparse.Namespace) -> int:
@@ -151,8 +170,11 @@ def hil_command(args: argparse.Namespace) -> int:
 
     result = run_hil(args.ssp, options_from_args(args))
     status = result.status
-    if not args.quiet:
-        print(f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
-              f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in "
-              f"{result.output_dir}")
+    line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
+            f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in "
+            f"{result.output_dir}")
+    if not status.ok:
+        print(line, file=sys.stderr)  # a failure is reported even with --quiet
+    elif not args.quiet:
+        print(line)
     return 0 if status.ok else 1

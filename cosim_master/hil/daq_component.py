@@ -2,7 +2,7 @@
 
 This module's one job is :class:`DaqComponent`, which implements
 :class:`cosim_master.component.Component` over a :class:`~cosim_master.hil.driver.DaqDriver`,
-so that ``build_execution(..., factories={"plant": ...})`` puts real (or virtual) I/O where
+so that ``build_run(..., factories={"plant": ...})`` puts real (or virtual) I/O where
 the plant FMU was. Its variables are exactly the channel map's:
 
 - each ``[[input]]`` signal is an **output** of the component (``p_x``, ``e_z``, ...),
@@ -252,6 +252,71 @@ class DaqComponent:
         if h != self.step_size and not math.isclose(h, self.step_size, rel_tol=1e-12):
             raise ComponentError(self.name, f"the DAQ's clock runs at a step of "
                                  f"{self.step_size:g} s; the master asked for {h:g} s")
+
+    # -- the compiled kernel's side ----------------------------------------------------------
+    def kernel_entry(self, entry: Any, keep: Any) -> None:
+        """This component's kernel table entry: the virtual DAQ natively, else called back.
+
+        With the ``sim`` backend the kernel reads the sample from and writes the command
+        to the shared block itself, applies the deadline policy and reports lateness and
+        misses, as :meth:`read_outputs` and :meth:`write_inputs` do; other backends (an NI
+        device through nidaqmx) are called back in Python once per step.
+        """
+        from cosim_master.kernel import binding as b
+
+        native = getattr(self.driver, "native_exchange", None)
+        shared = native() if native is not None else None
+        if shared is None:
+            entry.kind = b.CK_CALLBACK
+            return
+        ex = shared["exchange"]
+        i32, i64, f64 = b.c_int32, b.c_int64, b.c_double
+        d = self._native = b.CkVdaq()
+        d.header = keep.pointer(ex.header, i64)
+        d.word = keep.pointer(ex.word, i32)
+        d.values, d.command = keep.pointer(ex.values, f64), keep.pointer(ex.command, f64)
+        d.sample = keep.pointer(ex.sample, f64)
+        d.n_in, d.n_out, d.k = len(ex.sample), len(ex.command), shared["k"]
+        d.n_ai = len(self._ai_index)
+        d.ai_index = keep.ptr(self._ai_index, np.int32, i32)
+        d.ai_slot = keep.ptr(self._ai_slots, np.int64, i64)
+        d.n_zero, d.zero_slot = len(self._zero_slots), keep.ptr(self._zero_slots, np.int64, i64)
+        d.lateness_slot = -1 if self._lateness_slot is None else self._lateness_slot
+        d.misses_slot = -1 if self._misses_slot is None else self._misses_slot
+        d.n_cmd = len(self._cmd_index)
+        d.cmd_index = keep.ptr(self._cmd_index, np.int32, i32)
+        d.in_slot = keep.ptr(self._in_slots, np.int64, i64)
+        d.sample_copy = keep.pointer(self._sample, f64)
+        d.command_copy = keep.pointer(self._command, f64)
+        d.stop_after = -1 if self.policy.stop_after is None else self.policy.stop_after
+        d.warmup, d.steps, d.warmup_misses = (self.policy.warmup, self._steps,
+                                              self._warmup_misses)
+        d.conn_fd, d.answer_timeout = shared["conn_fd"], shared["answer_timeout"]
+        d.step_size = self.step_size
+        keep.hold(d)
+        entry.kind = b.CK_VDAQ
+        entry.instance = b.ctypes.addressof(d)
+
+    def kernel_collect(self) -> None:
+        """Take back what the kernel did (after each of its returns)."""
+        d = getattr(self, "_native", None)
+        if d is not None:
+            self.driver.native_sync(d.k)
+            self._steps, self._warmup_misses = d.steps, d.warmup_misses
+
+    def kernel_failure(self) -> ComponentError:
+        """The error for a failure the kernel reported for this component."""
+        d = self._native
+        why = d.failure
+        if why == 1:  # the deadline policy
+            return ComponentError(self.name, f"{d.failure_run} deadline misses in a row "
+                                  f"(policy: {self.policy.describe()}); the DAQ is put in "
+                                  "its safe state")
+        if why == 4:
+            return ComponentError(self.name, f"the DAQ's clock runs at a step of "
+                                  f"{self.step_size:g} s; the master asked for another")
+        what = {2: "gone", 3: "timeout", 5: "watchdog"}.get(why, "gone")
+        return ComponentError(self.name, self.driver.failure(what))
 
     # -- outside the hot path ----------------------------------------------------------------
     def get_values(self, names: Sequence[str]) -> list[float | int | bool | str]:

@@ -25,6 +25,9 @@ behind whenever either side dies): an int64 header, then float64 values::
     header[RUN]        consecutive misses up to the latest step (child)
     header[REQUEST]    1: a control message waits on the pipe (master)
     header[WAITING]    1: the DAQ sleeps in the futex (child)
+    header[WATCHDOG]   1: no command came within the watchdog time: outputs safe (child)
+    header[PING]       n: a round trip of the paced warm-up, no step (master)
+    header[PONG]       n: answered (child)
     word[0]            int32 futex word: the low 31 bits of header[CMD] (master)
     values[ORIGIN]     wall-clock origin of the sample clock, perf_counter s (master)
     values[PERIOD]     wall-clock period (master)
@@ -33,8 +36,10 @@ behind whenever either side dies): an int64 header, then float64 values::
     sample[n_in]       the latest sample, signal units (child)
 
 Ordering: data is written before the sequence number that publishes it, and read after
-seeing it. That relies on the total store order of x86-64 (and the interpreter's own
-memory traffic in between); on a weakly ordered CPU (aarch64) it is not guaranteed.
+seeing it. The compiled kernel's side (``kernel/c/ck_vdaq.c``) uses release stores and
+acquire loads, correct on any CPU; the Python side relies on the total store order of
+x86-64 (and the interpreter's own memory traffic in between), which a weakly ordered CPU
+(aarch64) does not guarantee.
 """
 
 from __future__ import annotations
@@ -51,10 +56,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["CMD", "MISSES", "REQUEST", "RUN", "SAMPLE", "WAITING", "Exchange", "Futex"]
+__all__ = ["CMD", "MISSES", "PING", "PONG", "REQUEST", "RUN", "SAMPLE", "WAITING", "WATCHDOG",
+           "Exchange", "Futex"]
 
-CMD, SAMPLE, MISSES, RUN, REQUEST, WAITING = 0, 1, 2, 3, 4, 5
-_HEADER = 8  # int64 slots
+CMD, SAMPLE, MISSES, RUN, REQUEST, WAITING, WATCHDOG, PING, PONG = range(9)
+_HEADER = 16  # int64 slots
 _WORDS = 2  # int32 futex words (one int64 slot)
 ORIGIN, PERIOD, DEADLINE = 0, 1, 2
 _VALUES = 4  # float64 slots before the command

@@ -73,6 +73,38 @@ class TimingStats:
             np.add.at(self._hist[key], index[inside], 1)
             self._overflow[key].extend(values[~inside].tolist())
 
+    # -- the compiled kernel's side --------------------------------------------------------
+    def native(self, keep: Any) -> Any:
+        """A kernel ``ck_stats`` that counts into these histograms (see :meth:`absorb`)."""
+        from cosim_master.kernel import binding as b
+
+        self.flush()
+        st = b.CkStats()
+        st.n_bins = len(self._hist["lateness"])
+        st.bin = _BIN_S
+        st.hist_late = keep.pointer(self._hist["lateness"], b.c_int64)
+        st.hist_busy = keep.pointer(self._hist["busy"], b.c_int64)
+        st.overflow_cap = _FLUSH
+        self._over_late = keep.array(np.zeros(_FLUSH), np.float64)
+        self._over_busy = keep.array(np.zeros(_FLUSH), np.float64)
+        st.over_late = keep.pointer(self._over_late, b.c_double)
+        st.over_busy = keep.pointer(self._over_busy, b.c_double)
+        return st
+
+    def absorb(self, st: Any) -> None:
+        """Take over what the kernel counted since the last call (then zeroed there)."""
+        for key, prefix, over in (("lateness", "late", self._over_late),
+                                  ("busy", "busy", self._over_busy)):
+            n = getattr(st, f"count_{prefix}")
+            if n:
+                self._count[key] += n
+                self._sum[key] += getattr(st, f"sum_{prefix}")
+                self._max[key] = max(self._max[key], getattr(st, f"max_{prefix}"))
+            n_over = getattr(st, f"n_over_{prefix}")
+            self._overflow[key].extend(over[:n_over].tolist())
+            for field in ("count", "sum", "max", "n_over"):
+                setattr(st, f"{field}_{prefix}", 0)
+
     def count(self, key: str = "lateness") -> int:
         """Values recorded under ``key`` (``"lateness"`` or ``"busy"``)."""
         self.flush()
@@ -163,10 +195,65 @@ class WallClockPacer:
         self._wake = 0.0
         self._first_wake = 0.0
         self.stop_requested = False
+        # Where the origin is published for a compiled kernel (a float64 view into the
+        # virtual DAQ's shared block); the Python path calls on_start instead.
+        self.origin_out: np.ndarray | None = None
+        # Steps k < grace_steps are never counted late (the first calls of every
+        # component are slow); their lateness is still recorded.
+        self.grace_steps = 0
 
     def request_stop(self) -> None:
         """Make the next call raise ``KeyboardInterrupt`` (safe to call from a signal handler)."""
         self.stop_requested = True
+
+    # -- the compiled kernel's side --------------------------------------------------------
+    @property
+    def native_ready(self) -> bool:
+        """Whether the kernel can pace with this pacer (its origin has a place to go)."""
+        return self.on_start is None or self.origin_out is not None
+
+    def native_pacer(self, keep: Any) -> Any:
+        """A kernel ``ck_pacer`` that continues this pacer's schedule (see :meth:`absorb_native`).
+
+        The kernel paces in C with the same rule: sleep while more than ``sleep_margin``
+        is left, spin the rest, skip missed periods unless ``catch_up``. It publishes the
+        origin into :attr:`origin_out` (the virtual DAQ's clock) instead of calling
+        ``on_start``; a pacer whose ``on_start`` has no such place cannot run natively.
+        """
+        from cosim_master.kernel import binding as b
+
+        if self.on_start is not None and self.origin_out is None:
+            raise ValueError("this pacer's on_start callback cannot run in the kernel")
+        p = b.CkPacer()
+        p.enabled = 1
+        p.catch_up = 1 if self.catch_up else 0
+        p.period, p.deadline, p.sleep_margin = self.period, self.deadline, self.sleep_margin
+        p.started = 0 if self.origin is None else 1
+        p.origin = self.origin or 0.0
+        p.first_wake, p.wake = self._first_wake, self._wake
+        p.last_lateness = self.last_lateness
+        p.late_steps, p.consecutive_late = self.late_steps, self.consecutive_late
+        p.skipped_periods, p.steps = self.skipped_periods, self.steps
+        p.grace = self.grace_steps
+        if self.origin_out is not None:
+            p.origin_out = keep.pointer(self.origin_out, b.c_double)
+        self._native_stats = keep.hold(self.stats.native(keep))
+        p.stats = b.ctypes.pointer(self._native_stats)
+        return p
+
+    def absorb_native(self, p: Any) -> None:
+        """Take the kernel pacer's clock and counts back (after every return of the kernel)."""
+        if p.started:
+            self.origin = p.origin
+        self._first_wake, self._wake = p.first_wake, p.wake
+        self.last_lateness = p.last_lateness
+        self.late_steps, self.consecutive_late = p.late_steps, p.consecutive_late
+        self.skipped_periods, self.steps = p.skipped_periods, p.steps
+        self.stats.absorb(self._native_stats)
+
+    def drain_native(self) -> None:
+        """Empty the kernel's overflow buffers (it returns when they are full)."""
+        self.stats.absorb(self._native_stats)
 
     def __call__(self, k: int) -> None:
         """Return when step ``k`` may start; record its lateness."""
@@ -190,7 +277,7 @@ class WallClockPacer:
         late = now - target
         self.last_lateness = late
         self.stats.add_lateness(late)
-        if late > self.deadline:
+        if late > self.deadline and k >= self.grace_steps:
             self.late_steps += 1
             self.consecutive_late += 1
         else:

@@ -3,7 +3,7 @@
 This module's one job is to compose the HIL master from the library's parts, as
 ``cosim run`` composes the co-simulation: load the SSP and apply overrides, fit it to the
 channel map and the loops the hardware closes (:func:`~cosim_master.hil.loops.plan_hil`),
-make the DAQ driver (``sim`` or ``nidaqmx``), let ``build_execution`` put a
+make the DAQ driver (``sim`` or ``nidaqmx``), let ``build_run`` put a
 :class:`~cosim_master.hil.daq_component.DaqComponent` where the plant FMU was, pace the
 execution with the driver's clock (``RunOptions.pacer``), and record: the standard
 results (``timeseries.csv``, images, plot, ``summary.json``), written after the loop from
@@ -15,6 +15,7 @@ ends the run; Ctrl-C and SIGTERM stop it at the next step boundary.
 
 from __future__ import annotations
 
+import math
 import signal
 import sys
 import threading
@@ -25,16 +26,18 @@ from pathlib import Path
 from typing import Any
 
 from cosim_master.errors import ScenarioError
-from cosim_master.execution import RunOptions, build_execution
 from cosim_master.observers import default_observers
 from cosim_master.observers.base import RunStatus
 from cosim_master.observers.progress import ProgressObserver
+from cosim_master.options import RunOptions
 from cosim_master.overrides import apply_overrides
+from cosim_master.scan_run import build_run
 from cosim_master.scenario import Scenario
 from cosim_master.ssp_loader import load
 
 from .channels import ChannelMap, default_channel_map, load_channel_map
 from .daq_component import DaqComponent, DeadlinePolicy
+from .deadlines import check_rate, judge
 from .loops import HilLoops, HilPlan, plan_hil
 from .observers import DeferredObservers, TimingObserver
 from .sim import SimDaq, SimOptions
@@ -62,7 +65,9 @@ class HilOptions:
     sim_plant : str
         ``"ssp"`` (the scenario's plant FMU), a path to a plant ``.fmu``, or
         ``"models[:scenario_one]"`` (``plant_models`` directly).
-    policy : DeadlinePolicy
+    policy : DeadlinePolicy, optional
+        On deadline misses; default: continue and count with ``sim``, stop after 10 misses
+        in a row (safe state) with ``nidaqmx``.
     overrides : tuple of str
         ``-p component.variable=value``.
     output_dir : Path, optional
@@ -77,6 +82,15 @@ class HilOptions:
     software_timed : bool
         nidaqmx: on-demand I/O paced by the wall clock, for devices without
         hardware-timed single point.
+    kernel : {"compiled", "python"}
+        The stepping loop; compiled paces and exchanges with the virtual DAQ in C.
+    max_late_fraction : float
+        A run with more late steps than this fraction of its steps ends ``"ok": false``
+        ("real time not held"); default 0.1 %.
+    rate_check : float
+        Seconds of paced warm-up before the first step that refuse a rate the machine
+        cannot hold now (0: none).
+    timeseries : {"npy", "csv", "none"}
     """
 
     daq: str = "sim"
@@ -85,7 +99,7 @@ class HilOptions:
     zero_unmeasured: tuple[str, ...] = ()
     sim: SimOptions = field(default_factory=SimOptions)
     sim_plant: str = "ssp"
-    policy: DeadlinePolicy = field(default_factory=DeadlinePolicy)
+    policy: DeadlinePolicy | None = None
     overrides: tuple[str, ...] = ()
     output_dir: Path | None = None
     step_size: float | None = None
@@ -97,6 +111,18 @@ class HilOptions:
     quiet: bool = False
     timeout: float = 1.0
     software_timed: bool = False
+    kernel: str = "compiled"
+    max_late_fraction: float = 0.001
+    rate_check: float = 0.2
+    timeseries: str = "npy"
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.max_late_fraction <= 1.0):
+            raise ScenarioError(f"--max-late-fraction must be in [0, 1], not "
+                                f"{self.max_late_fraction}")
+        if not (math.isfinite(self.rate_check) and self.rate_check >= 0):
+            raise ScenarioError(f"--rate-check must be a time >= 0 s (0: none), not "
+                                f"{self.rate_check}")
 
 
 @dataclass(frozen=True)
@@ -141,16 +167,19 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
                     backend=options.daq)
     driver = make_driver(options, plan, scenario, h)
     made: list[DaqComponent] = []
+    policy = options.policy or (DeadlinePolicy(stop_after=10) if options.daq == "nidaqmx"
+                                else DeadlinePolicy())
+    if hasattr(driver.pacer, "grace_steps"):
+        driver.pacer.grace_steps = policy.warmup  # the first calls are slow
 
     def make_daq(name: str, _fmu: Path) -> DaqComponent:
-        component = DaqComponent(name, driver, h, policy=options.policy,
+        component = DaqComponent(name, driver, h, policy=policy,
                                  zero_outputs=plan.zero_outputs, units=plan.plant_units)
         made.append(component)
         return component
 
     out = Path(options.output_dir) if options.output_dir is not None else \
         Path("results") / f"{scenario.name}-hil"
-    out.mkdir(parents=True, exist_ok=True)
     plant = options.loops.plant
     record = tuple(dict.fromkeys((*options.record, f"{plant}.lateness")))
     meta = {"ssp": str(ssp), "overrides": list(options.overrides), "algorithm": "gauss-seidel",
@@ -158,13 +187,16 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
                     "hardware_closes_z": options.loops.hardware_closes_z}}
     run_options = RunOptions(step_size=h, stop_time=options.stop_time, scans=options.scans,
                              record_every=options.record_every, record=record,
-                             block_rows=1024, extra=meta, pacer=driver.pacer)
-    execution = build_execution(plan.scenario, run_options, out, factories={plant: make_daq})
+                             block_rows=1024, extra=meta, pacer=driver.pacer,
+                             kernel=options.kernel, output_dir=out)
+    execution = build_run(plan.scenario, run_options, out, factories={plant: make_daq})
 
     def report() -> dict[str, Any]:
         timing = dict(driver.pacer.report())
         timing["deadline_misses"] = driver.deadline_misses
-        timing["deadline_policy"] = options.policy.describe()
+        timing["deadline_policy"] = policy.describe()
+        timing["max_late_fraction"] = options.max_late_fraction
+        timing["rate_check"] = checked or None
         daq = dict(driver.report())
         daq["safe_state"] = made[0].safe_state if made else None
         daq["zero_outputs"] = list(plan.zero_outputs)
@@ -172,13 +204,28 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
         daq["notes"] = list(plan.notes)
         return {"timing": timing, "daq": daq}
 
-    standard = default_observers(out, images=options.images, plot=options.images,
-                                 progress=False)
+    standard = default_observers(out, timeseries=options.timeseries, images=options.images,
+                                 plot=options.images, progress=False)
     timing = TimingObserver(report, stream=None if options.quiet else sys.stderr)
     observers = [DeferredObservers(standard), timing,
                  ProgressObserver(quiet=options.quiet)]
-    with _stop_at_step_boundary(driver.pacer):
-        status = execution.run(observers)
+    checked: dict[str, Any] = {}
+
+    def preflight() -> None:
+        shared = getattr(driver, "native_exchange", lambda: None)()
+        if options.rate_check <= 0 or shared is None:
+            return  # a hardware clock paces itself: its own late reports are the check
+        checked.update(check_rate(
+            driver.pacer.period, options.max_late_fraction, duration=options.rate_check,
+            exchange=shared["exchange"],
+            what=" (--step-size {period:.3g} at --real-time-factor 1)"))
+
+    def verdict(status: RunStatus) -> RunStatus:
+        return judge(status, driver.pacer, options.max_late_fraction)
+
+    with _stop_at_step_boundary(driver.pacer, execution):
+        status = execution.run(observers, on_start=lambda info: info.output_dir.mkdir(
+            parents=True, exist_ok=True), preflight=preflight, judge=verdict)
     return HilResult(status=status, output_dir=out, report=timing.result or report(),
                      plan=plan)
 
@@ -186,7 +233,7 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
 def make_driver(options: HilOptions, plan: HilPlan, scenario: Scenario, h: float) -> Any:
     """The DAQ driver of ``options.daq`` for ``plan`` (not opened)."""
     if options.daq == "sim":
-        sim = options.sim
+        sim = replace(options.sim, kernel=options.kernel)
         if sim.plant is None:
             sim = replace(sim, plant=_sim_plant(options, plan, scenario))
         try:
@@ -239,7 +286,7 @@ def _sim_plant(options: HilOptions, plan: HilPlan, scenario: Scenario
 
 
 @contextmanager
-def _stop_at_step_boundary(pacer: Any) -> Iterator[None]:
+def _stop_at_step_boundary(pacer: Any, run: Any) -> Iterator[None]:
     """Ctrl-C and SIGTERM stop the run at the next step (a second Ctrl-C at once).
 
     The first signal only asks the pacer to stop: the ``KeyboardInterrupt`` then comes
@@ -254,6 +301,8 @@ def _stop_at_step_boundary(pacer: Any) -> Iterator[None]:
         if signum == signal.SIGINT and pacer.stop_requested:
             raise KeyboardInterrupt  # the second Ctrl-C: now
         pacer.request_stop()
+        name = signal.Signals(signum).name
+        run.request_stop("interrupted" if name == "SIGINT" else f"stopped by {name}")
 
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

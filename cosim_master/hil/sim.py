@@ -45,6 +45,7 @@ from .exchange import (
     RUN,
     SAMPLE,
     WAITING,
+    WATCHDOG,
     Exchange,
 )
 from .pacing import WallClockPacer
@@ -85,6 +86,14 @@ class SimOptions:
     catch_up : bool
         After a stall, run the missed steps back to back (absolute schedule) instead of
         moving on to the next clock edge as a DAQ's sample clock does (default).
+    kernel : {"compiled", "python"}
+        The process's loop: compiled (no Python per step; for a plant of FMUs) or Python.
+    watchdog : float, optional
+        Seconds without a command after which the virtual DAQ drives its outputs to the
+        safe state by itself, as a hardware watchdog does (the run then fails, naming it);
+        0 turns it off. None: 10 ms (a master that hangs, an FMU stuck in ``doStep``,
+        leaves the AFM retracted within that time), off with ``deadline = inf`` (the mode
+        for exact comparisons, where a stall of the machine must change nothing).
     spin : float, optional
         Seconds the virtual DAQ spins waiting for a command before it sleeps in a futex;
         None: two periods, so that it spins through a normal step and sleeps only when
@@ -105,6 +114,8 @@ class SimOptions:
     answer_timeout: float | None = None
     spin: float | None = None
     catch_up: bool = False
+    watchdog: float | None = None
+    kernel: str = "compiled"
 
     def __post_init__(self) -> None:
         problems = []
@@ -123,6 +134,9 @@ class SimOptions:
             problems.append(f"real-time factor must be > 0, not {self.real_time_factor}")
         if self.spin is not None and not self.spin >= 0:
             problems.append(f"spin must be >= 0 s, not {self.spin}")
+        if self.watchdog is not None and not (math.isfinite(self.watchdog) and
+                                              self.watchdog >= 0):
+            problems.append(f"watchdog must be a time >= 0 s (0: off), not {self.watchdog}")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -162,6 +176,8 @@ class SimDaq:
         self.period = self.h / options.real_time_factor
         self.deadline = self.period if options.deadline is None else options.deadline
         self.spin = options.spin if options.spin is not None else 2 * self.period
+        self.watchdog = (options.watchdog if options.watchdog is not None else
+                         0.0 if math.isinf(self.deadline) else 0.01)
         self.written = tuple(c.signal for c in channel_map.outputs if c.constant is None)
         self.pacer = WallClockPacer(self.period, on_start=self._on_origin,
                                     catch_up=options.catch_up)
@@ -198,6 +214,9 @@ class SimDaq:
         # whenever the master or the child dies.
         self._ex = Exchange.create_unlinked(n_in, n_out)
         self._ex.values[PERIOD] = self.period
+        # The kernel publishes the pacer's origin here itself (the Python pacer calls
+        # _on_origin): the sample clock of the virtual DAQ.
+        self.pacer.origin_out = self._ex.values[ORIGIN:ORIGIN + 1]
         self._ex.values[DEADLINE] = self.deadline if math.isfinite(self.deadline) else 1e300
         theirs = None
         try:
@@ -229,7 +248,8 @@ class SimDaq:
         config = {"channel_map": self.channel_map, "plant": self._plant, "h": self.h,
                   "t0": self.t0, "bits": self.options.bits,
                   "noise_volts": self.options.noise_volts, "latency": self.options.latency,
-                  "seed": self.options.seed, "spin": self.spin}
+                  "seed": self.options.seed, "spin": self.spin, "watchdog": self.watchdog,
+                  "kernel": self.options.kernel}
         self._conn.send(("start", config))
         self._expect("started", self.options.start_timeout)
         self._started = True
@@ -242,6 +262,8 @@ class SimDaq:
     def read(self, out: np.ndarray) -> None:
         """Copy the sample of the current step into ``out`` (waits for the process)."""
         ex = self._ex
+        if ex.header[WATCHDOG]:
+            raise DaqError(self.failure("watchdog"))
         if ex.header[SAMPLE] != self._k + 1:
             self._wait_sample(self._k + 1)
         np.copyto(out, ex.sample)
@@ -270,6 +292,33 @@ class SimDaq:
                 if perf() - t0 > self._answer_timeout:
                     raise DaqError(f"virtual DAQ process (pid {self.pid}) gave no sample for "
                                    f"step {want - 1} within {self._answer_timeout:g} s")
+
+    # -- the compiled kernel's side -----------------------------------------------------------
+    def native_exchange(self) -> dict[str, Any] | None:
+        """What the kernel needs to do :meth:`read` and :meth:`write` itself (None before start).
+
+        ``exchange`` (the shared block), ``k`` (commands written), ``conn_fd`` (the pipe,
+        readable only when the process failed or died) and ``answer_timeout``; give the
+        kernel's count back with :meth:`native_sync`.
+        """
+        if self._ex is None or not self._started:
+            return None
+        return {"exchange": self._ex, "k": self._k, "conn_fd": self._conn.fileno(),
+                "answer_timeout": self._answer_timeout}
+
+    def native_sync(self, k: int) -> None:
+        """The kernel wrote commands up to ``k``."""
+        self._k = int(k)
+
+    def failure(self, what: str) -> str:
+        """The message for a failure the kernel saw: ``gone``, ``timeout`` or ``watchdog``."""
+        if what == "gone":
+            return self._death()
+        if what == "timeout":
+            return (f"virtual DAQ process (pid {self.pid}) gave no sample for step {self._k} "
+                    f"within {self._answer_timeout:g} s")
+        return (f"the virtual DAQ's watchdog expired: no command for {self.watchdog * 1e3:g} "
+                "ms, so it drove its outputs to the safe state (as a hardware watchdog does)")
 
     @property
     def deadline_misses(self) -> int:
@@ -331,6 +380,7 @@ class SimDaq:
                 self._conn.close()
             if self._ex is not None:
                 self._final["deadline_misses"] = self.deadline_misses
+                self.pacer.origin_out = None  # a view into the block, which goes now
                 self._ex.unlink()
                 self._ex.close()
                 self._ex = None

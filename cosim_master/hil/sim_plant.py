@@ -158,6 +158,9 @@ class _FmuPlant:
         if z is not None:
             in_slots = np.append(in_slots, uz_slot).astype(np.intp)
         self._in_view = self._bus[uz_slot + 1:uz_slot + 1 + len(self.inputs)]
+        # Bus slots of the inputs and outputs, for a compiled loop in the process.
+        self.in_slots = np.arange(uz_slot + 1, uz_slot + 1 + len(self.inputs), dtype=np.int64)
+        self.out_slots = np.arange(n_out, dtype=np.int64)
         self._out_view = self._bus[:n_out]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the G_zo repair warning; the master shows it

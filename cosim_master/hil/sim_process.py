@@ -8,11 +8,14 @@ sample of step ``k + 1``; control messages (start, safe state, close) come over 
 Waiting for a command it spins for ``spin`` s, then sleeps in the futex of the exchange
 (see :mod:`cosim_master.hil.exchange` for why); when it finds itself preempted while
 spinning (an oversubscribed machine, where spinning starves the master) it sleeps at once
-for the next 10000 steps. It ignores SIGINT and SIGTERM: Ctrl-C
-reaches the whole process group, and it is the master that decides what happens then (it
-commands the safe state, then closes the process). If the master dies, the process
-notices within 0.1 s that its parent changed, drives its outputs to the safe state and
-exits; only SIGKILL stops it otherwise.
+for the next 10000 steps. With the compiled kernel and a plant of FMUs the loop runs in C
+(:mod:`cosim_master.hil.native_serve`: no Python per step), bit-identical to this one. A
+watchdog drives the outputs to the safe state when no command came for ``watchdog`` s, as
+hardware does; warm-up round trips (``PING``) are answered while waiting. It ignores SIGINT
+and SIGTERM: Ctrl-C reaches the whole process group, and it is the master that decides
+what happens then (it commands the safe state, then closes the process). If the master
+dies, the process notices within 0.1 s that its parent changed, drives its outputs to the
+safe state and exits; only SIGKILL stops it otherwise.
 """
 
 from __future__ import annotations
@@ -31,10 +34,13 @@ from .exchange import (
     MISSES,
     ORIGIN,
     PERIOD,
+    PING,
+    PONG,
     REQUEST,
     RUN,
     SAMPLE,
     WAITING,
+    WATCHDOG,
     Exchange,
 )
 
@@ -81,7 +87,14 @@ def main(conn: Connection, shm_fd: int, n_in: int, n_out: int) -> None:
                     continue
                 ex.header[SAMPLE] = 1
                 conn.send(("started", daq.registers()))
-                _run(conn, ex, daq, parent, float(message[1].get("spin", 0.0)))
+                spin = float(message[1].get("spin", 0.0))
+                watchdog = float(message[1].get("watchdog", 0.0))
+                serve = (_native_serve(ex, daq, parent, spin, watchdog)
+                         if message[1].get("kernel", "compiled") == "compiled" else None)
+                if serve is not None:
+                    serve.run(conn, _control)
+                else:
+                    _run(conn, ex, daq, parent, spin, watchdog)
                 return
             if kind == "close":
                 conn.send(("closed", {}))
@@ -111,8 +124,23 @@ def _build(config: dict[str, Any]) -> Any:
                       latency=config.get("latency", 0), seed=config.get("seed", 0))
 
 
-def _run(conn: Connection, ex: Exchange, daq: Any, parent: int, spin: float) -> None:
-    """The per-step loop; returns when the master closes."""
+def _native_serve(ex: Exchange, daq: Any, parent: int, spin: float, watchdog: float) -> Any:
+    """The compiled loop over this process's plant FMUs, or None (then Python steps)."""
+    from cosim_master.kernel import compiled_kernel
+
+    from .native_serve import NativeServe
+
+    lib = compiled_kernel()
+    if lib is None or not NativeServe.supports(daq):
+        return None
+    return NativeServe(lib, ex, daq, parent=parent, spin=spin, watchdog=watchdog,
+                       futex_timeout=_FUTEX_TIMEOUT_S, parent_check=_PARENT_CHECK_S,
+                       preempted=_PREEMPTED_S, backoff_steps=_BACKOFF_STEPS)
+
+
+def _run(conn: Connection, ex: Exchange, daq: Any, parent: int, spin: float,
+         watchdog: float = 0.0) -> None:
+    """The per-step loop in Python; returns when the master closes."""
     header, word, values, command, sample = ex.header, ex.word, ex.values, ex.command, \
         ex.sample
     futex = ex.futex
@@ -127,16 +155,26 @@ def _run(conn: Connection, ex: Exchange, daq: Any, parent: int, spin: float) -> 
     spin_now = spin
     calm_until = 0
     safe = False
+    pong = int(header[PONG])
+    last_command = 0.0
     while True:
         want = k + 1
         if header[CMD] != want and not header[REQUEST]:
             spins = 0
             t_wait = prev = perf()
             while header[CMD] != want and not header[REQUEST]:
+                if header[PING] != pong:  # a warm-up round trip: answer, nothing else
+                    pong = int(header[PING])
+                    header[PONG] = pong
                 spins += 1
                 if spins & 0xFF:
                     continue
                 now = perf()
+                if watchdog and last_command and not safe and now - last_command > watchdog:
+                    # No command within the watchdog time: outputs safe, as hardware does.
+                    daq.safe_state()
+                    safe = True
+                    header[WATCHDOG] = 1
                 if now - prev > _PREEMPTED_S and spin_now:
                     spin_now = 0.0
                     calm_until = k + _BACKOFF_STEPS
@@ -165,7 +203,7 @@ def _run(conn: Connection, ex: Exchange, daq: Any, parent: int, spin: float) -> 
             safe = safe or kind == "safe"
             continue
         if not safe:  # in the safe state the outputs stay there: commands are ignored
-            arrived = perf()
+            arrived = last_command = perf()
             origin = values[ORIGIN]
             # The command of step k is due by the sample instant k plus the deadline.
             late = bool(origin) and arrived > origin + k * values[PERIOD] + values[DEADLINE]

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from cosim_master.errors import ComponentError, ScenarioError
-from cosim_master.execution import Execution, RunOptions
 from cosim_master.hil.channels import parse_channel_map
 from cosim_master.hil.daq_component import DaqComponent, DeadlinePolicy
 from cosim_master.hil.driver import DaqDriver, DaqError
 from cosim_master.observers.base import Observer, RunStatus
+from cosim_master.options import RunOptions
+from cosim_master.scan_run import ScanRun
 from cosim_master.scenario import (
     ComponentSpec,
     ConnectionSpec,
@@ -174,7 +175,7 @@ def run(plant: Any, ctl: MockComponent | None = None, pacer: Any = None,
     comps = {"adapter": adapter(), "controller": ctl or controller(), "plant": plant}
     options = RunOptions(record=("plant.p", "controller.u"), pacer=pacer)
     rec = Recorder()
-    status = Execution(scenario(), comps, options, tmp_path).run([rec])
+    status = ScanRun(scenario(), comps, options, tmp_path).run([rec])
     return status, rec
 
 
@@ -203,7 +204,7 @@ def test_lateness_and_misses_are_recordable_outputs(tmp_path: Path) -> None:
     comps = {"adapter": adapter(), "controller": controller(),
              "plant": DaqComponent("plant", driver, H)}
     rec = Recorder()
-    Execution(scenario(), comps, RunOptions(record=("plant.lateness",
+    ScanRun(scenario(), comps, RunOptions(record=("plant.lateness",
                                                     "plant.deadline_misses"),
                                             pacer=driver.pacer), tmp_path).run([rec])
     table = rec.table()

@@ -21,7 +21,7 @@ from cosim_master.hil.observers import (
     format_timing,
     replay_directory,
 )
-from cosim_master.observers import SummaryObserver, read_timeseries_csv
+from cosim_master.observers import SummaryObserver, read_timeseries
 from cosim_master.observers.base import Observer, RunInfo, RunStatus
 
 
@@ -103,7 +103,8 @@ def test_a_killed_master_leaves_replayable_rows_and_no_daq_process(scenario1: Pa
                                                                    tmp_path: Path) -> None:
     master = subprocess.Popen(
         [sys.executable, "-m", "cosim_master.cli", "hil", str(scenario1), "--stop-time",
-         "30", "--no-images", "--quiet", "--output-dir", str(tmp_path)],
+         "30", "--no-images", "--quiet", "--output-dir", str(tmp_path), "--rate-check", "0",
+         "--max-late-fraction", "1", "--watchdog", "0"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         raw = tmp_path / RAW_NAME
@@ -134,7 +135,7 @@ def test_a_killed_master_leaves_replayable_rows_and_no_daq_process(scenario1: Pa
     rows = raw.stat().st_size // (8 * width)
     assert rows >= 4096
     assert replay_directory(tmp_path, images=False) == []
-    names, _, data = read_timeseries_csv(tmp_path / "timeseries.csv")
+    names, _, data = read_timeseries(tmp_path)
     assert len(data) == rows and names[-1] == "plant.lateness"
     np.testing.assert_allclose(np.diff(data[:, 0]), 1e-4, atol=1e-12)
     summary = json.loads((tmp_path / "summary.json").read_text())

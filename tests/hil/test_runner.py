@@ -28,13 +28,19 @@ from cosim_master.hil.daq_component import DeadlinePolicy
 from cosim_master.hil.loops import HilLoops
 from cosim_master.hil.runner import HilOptions, run_hil
 from cosim_master.hil.sim import SimDaq, SimOptions
-from cosim_master.observers import read_timeseries_csv
+from cosim_master.observers import read_timeseries
 
 E_Z_STAR = 4.0  # nm, Scenario One's set point
+# Tests about something other than real time do not let a loaded machine decide: no rate
+# check before the first step, no verdict on late steps, no DAQ watchdog. (Those are
+# tested in test_kernel_hil.py.)
+RELAXED: dict[str, Any] = {"rate_check": 0.0, "max_late_fraction": 1.0}
+RELAXED_ARGS = ["--rate-check", "0", "--max-late-fraction", "1", "--watchdog", "0"]
+NO_WATCHDOG = SimOptions(watchdog=0.0)
 
 
 def _columns(path: Path) -> dict[str, np.ndarray]:
-    names, _, data = read_timeseries_csv(path)
+    names, _, data = read_timeseries(path)
     return {n: data[:, i] for i, n in enumerate(names)}
 
 
@@ -83,9 +89,10 @@ def test_ideal_virtual_daq_reproduces_cosim_run(scenario1: Path, tmp_path: Path)
     # --deadline inf: a stall of this shared VM must not hold a command (that is tested
     # separately); everything else is the real-time path: process, pacing, DAQ scaling.
     assert main(["hil", str(scenario1), "--stop-time", stop, "--no-images", "--quiet",
-                 "--deadline", "inf", "--output-dir", str(tmp_path / "hil")]) == 0
-    ref = _columns(tmp_path / "run" / "timeseries.csv")
-    hil = _columns(tmp_path / "hil" / "timeseries.csv")
+                 "--deadline", "inf", "--output-dir", str(tmp_path / "hil"),
+                 *RELAXED_ARGS]) == 0
+    ref = _columns(tmp_path / "run")
+    hil = _columns(tmp_path / "hil")
     assert len(hil["time"]) == len(ref["time"]) == 20001
     np.testing.assert_array_equal(hil["time"], ref["time"])
     for name in ("e_z", "eps"):
@@ -103,14 +110,15 @@ def realistic_run(build_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> 
     """10 s at 10 kHz with 16-bit DAQ, sensor noise and one sample of latency."""
     out = tmp_path_factory.mktemp("realistic")
     options = HilOptions(
-        sim=SimOptions(bits=16, noise_volts=5e-4, noise={"e_z": 0.05}, latency=1, seed=4),
-        stop_time=10.0, output_dir=out, images=False, quiet=True)
+        sim=SimOptions(bits=16, noise_volts=5e-4, noise={"e_z": 0.05}, latency=1, seed=4,
+                       watchdog=0.0),
+        stop_time=10.0, output_dir=out, images=False, quiet=True, **RELAXED)
     return run_hil(build_dir / "scenario1.ssp", options)
 
 
 def test_with_noise_quantisation_and_latency_it_still_converges(realistic_run: Any) -> None:
     assert realistic_run.status.ok, realistic_run.status.reason
-    data = _columns(realistic_run.output_dir / "timeseries.csv")
+    data = _columns(realistic_run.output_dir)
     window = data["time"] >= 8.0  # the ES adapter settles after about 6 s (reference run)
     l_e = data["L_e"][window]
     assert abs(l_e.mean() - E_Z_STAR) < 1.0, l_e.mean()
@@ -132,14 +140,16 @@ def test_10_khz_pace_is_reported_by_the_run_and_checked_against_its_own_record(
     rate can be held, and the test says so and skips that part instead of failing.
     """
     timing = realistic_run.report["timing"]
-    data = _columns(realistic_run.output_dir / "timeseries.csv")
+    data = _columns(realistic_run.output_dir)
     lateness = data["plant.lateness"]
     assert timing["paced_steps"] == len(lateness) == 100001
     for q, key in ((50, "p50"), (99, "p99")):
         truth = float(np.percentile(lateness, q, method="inverted_cdf"))
         assert timing["lateness_s"][key] == pytest.approx(truth, abs=1.01e-7)
     assert timing["lateness_s"]["max"] == pytest.approx(lateness.max(), abs=1e-12)
-    assert timing["late_steps"] == int(np.count_nonzero(lateness > 1e-4))
+    # The first steps (the policy's warm-up) are not counted late: the first calls are slow.
+    grace = DeadlinePolicy().warmup
+    assert timing["late_steps"] == int(np.count_nonzero(lateness[grace:] > 1e-4))
     # The achieved rate is steps over the paced wall time, which the run's wall time bounds.
     assert timing["achieved_rate_hz"] >= 1e5 / realistic_run.status.wall_time_s
     results = {"10000": _pace(timing)}
@@ -148,9 +158,10 @@ def test_10_khz_pace_is_reported_by_the_run_and_checked_against_its_own_record(
         factor /= 2
         rate = 1e4 * factor
         run = run_hil(build_dir / "scenario1.ssp", HilOptions(
-            sim=SimOptions(real_time_factor=factor), loops=HilLoops(hardware_closes_z=True),
+            sim=SimOptions(real_time_factor=factor, watchdog=0.0),
+            loops=HilLoops(hardware_closes_z=True),
             stop_time=3.0 * factor, output_dir=tmp_path / f"rate{rate:.0f}", images=False,
-            quiet=True))
+            quiet=True, **RELAXED))
         held = _held(run.report["timing"])
         results[f"{rate:.0f}"] = _pace(run.report["timing"])
     record_property("hil_pace", json.dumps(results))
@@ -191,14 +202,14 @@ def test_killing_the_virtual_daq_ends_the_run_with_the_data_kept(
         scenario1: Path, tmp_path: Path, recorded: list[SimDaq]) -> None:
     watcher = _when_steps(recorded, 5000, lambda: os.kill(recorded[0].pid, signal.SIGKILL))
     result = run_hil(scenario1, HilOptions(stop_time=5.0, output_dir=tmp_path, images=False,
-                                           quiet=True))
+                                           quiet=True, sim=NO_WATCHDOG, **RELAXED))
     watcher.join(5)
     status = result.status
     assert not status.ok
     assert status.error["component"] == "plant"
     assert f"virtual DAQ process (pid {recorded[0].pid}) was killed by SIGKILL" in status.reason
     assert 0.5 <= status.t_end < 5.0
-    data = _columns(tmp_path / "timeseries.csv")
+    data = _columns(tmp_path)
     # Every step up to the one that found the process dead is on disk.
     assert data["time"][-1] == pytest.approx(status.t_end - 1e-4, abs=1.1e-4)
     assert len(data["time"]) == status.steps
@@ -211,28 +222,38 @@ def test_killing_the_virtual_daq_ends_the_run_with_the_data_kept(
 def test_an_error_in_a_component_ends_in_the_safe_state(
         scenario1: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    real_build = runner_module.build_execution
+    real_build = runner_module.build_run
 
-    def build_with_a_failing_scan_generator(*args: Any, **kwargs: Any) -> Any:
-        execution = real_build(*args, **kwargs)
-        comp = execution.components["scan_generator"]
-        step = comp.do_step
+    class FailingAfterHalfASecond:
+        """The scan generator, called back from the kernel, failing at t = 0.5 s."""
 
-        def do_step(t: float, h: float) -> None:
+        fmi_functions = None  # not an FMU to the kernel: it calls do_step below
+
+        def __init__(self, inner: Any) -> None:
+            self.inner = inner
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.inner, name)
+
+        def do_step(self, t: float, h: float) -> None:
             if t >= 0.5:
                 raise ComponentError("scan_generator", "injected failure")
-            step(t, h)
+            self.inner.do_step(t, h)
 
-        comp.do_step = do_step
-        return execution
+    def build_with_a_failing_scan_generator(*args: Any, **kwargs: Any) -> Any:
+        run = real_build(*args, **kwargs)
+        comps = run.execution.components
+        comps["scan_generator"] = FailingAfterHalfASecond(comps["scan_generator"])
+        return run
 
-    monkeypatch.setattr(runner_module, "build_execution", build_with_a_failing_scan_generator)
+    monkeypatch.setattr(runner_module, "build_run", build_with_a_failing_scan_generator)
     result = run_hil(scenario1, HilOptions(stop_time=2.0, output_dir=tmp_path, images=False,
+                                           sim=NO_WATCHDOG, **RELAXED,
                                            record=("xy_controller.u_x", "xy_controller.u_y")))
     status = result.status
     assert not status.ok and status.error["component"] == "scan_generator"
     assert status.t_end == pytest.approx(0.5)
-    data = _columns(tmp_path / "timeseries.csv")
+    data = _columns(tmp_path)
     assert data["time"][-1] == pytest.approx(0.5)
     safe = result.report["daq"]["safe_state"]
     assert safe["reached"]
@@ -248,13 +269,14 @@ def test_ctrl_c_reaches_the_safe_state_and_keeps_the_data(
         scenario1: Path, tmp_path: Path, recorded: list[SimDaq]) -> None:
     watcher = _when_steps(recorded, 3000, lambda: os.kill(os.getpid(), signal.SIGINT))
     # Images on: the results after an interruption are those of cosim run.
-    result = run_hil(scenario1, HilOptions(stop_time=8.0, output_dir=tmp_path, quiet=True))
+    result = run_hil(scenario1, HilOptions(stop_time=8.0, output_dir=tmp_path, quiet=True,
+                                           sim=NO_WATCHDOG, **RELAXED))
     watcher.join(5)
     assert list(tmp_path.glob("*.png")), "the images were not written"
     assert result.status.reason == "interrupted"
     assert result.report["daq"]["safe_state"]["reached"]
     assert result.report["daq"]["safe_state"]["outputs"]["u_z"] == -5000.0
-    data = _columns(tmp_path / "timeseries.csv")
+    data = _columns(tmp_path)
     # Stopped at the boundary of step k = steps: the points 0 .. k - 1 are all on disk.
     assert len(data["time"]) == result.status.steps > 0
     assert data["time"][-1] == pytest.approx(result.status.t_end - 1e-4)
@@ -265,8 +287,9 @@ def test_ctrl_c_reaches_the_safe_state_and_keeps_the_data(
 def test_stop_policy_stops_after_k_misses_in_a_row(scenario1: Path, tmp_path: Path) -> None:
     # 200x real time: a 0.5 us period no Python loop can keep, so every step is late.
     result = run_hil(scenario1, HilOptions(
-        sim=SimOptions(real_time_factor=200.0), policy=DeadlinePolicy(stop_after=5, warmup=20),
-        stop_time=1.0, output_dir=tmp_path, images=False, quiet=True))
+        sim=SimOptions(real_time_factor=200.0, watchdog=0.0),
+        policy=DeadlinePolicy(stop_after=5, warmup=20),
+        stop_time=1.0, output_dir=tmp_path, images=False, quiet=True, **RELAXED))
     status = result.status
     assert not status.ok and status.error["component"] == "plant"
     assert "deadline misses in a row (policy: stop after 5 in a row" in status.reason
@@ -280,7 +303,7 @@ def test_hardware_closing_z_runs_without_the_z_controller(scenario1: Path,
     """The AFM's own Z loop (here: the Z controller FMU inside the virtual DAQ) gives the
     same regulation as the master's: the loop is the same, only where it runs differs."""
     ideal = HilOptions(sim=SimOptions(deadline=math.inf), stop_time=1.0, images=False,
-                       quiet=True)
+                       quiet=True, **RELAXED)
     run_hil(scenario1, HilOptions(**{**ideal.__dict__, "output_dir": tmp_path / "m"}))
     afm = run_hil(scenario1, HilOptions(**{**ideal.__dict__, "output_dir": tmp_path / "a",
                                            "loops": HilLoops(hardware_closes_z=True)}))
@@ -288,8 +311,8 @@ def test_hardware_closing_z_runs_without_the_z_controller(scenario1: Path,
                                                      afm.plan.scenario.components]
     assert afm.report["daq"]["plant"].endswith("with Z closed inside by ZControllerFmu.fmu")
     assert "u_z" not in afm.report["daq"]["safe_state"]["outputs"]
-    a = _columns(tmp_path / "a" / "timeseries.csv")
-    m = _columns(tmp_path / "m" / "timeseries.csv")
+    a = _columns(tmp_path / "a")
+    m = _columns(tmp_path / "m")
     assert _rms_rel(a["e_z"], m["e_z"]) < 1e-9
 
 

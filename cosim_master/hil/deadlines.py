@@ -1,0 +1,129 @@
+"""Honest deadlines: refuse a rate the machine cannot hold, and fail a run that did not hold it.
+
+This module's one job is the two verdicts on real time:
+
+- :func:`check_rate`, before the first step: a short paced warm-up at the run's rate (each
+  period a round trip to the virtual DAQ process, which answers without stepping its
+  plant) refuses, with the rate the machine did hold, a rate it cannot hold now. It runs
+  in the compiled kernel when there is one, else in Python (which holds much less).
+- :func:`judge`, after the run: a run whose late steps (a step that started more than its
+  deadline, one period by default, after its instant) exceed ``max_late_fraction`` of its
+  steps ends ``"ok": false`` with the reason "real time not held" and the numbers.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import time
+from dataclasses import replace
+from typing import Any
+
+from cosim_master.errors import ScenarioError
+from cosim_master.observers.base import RunStatus
+
+from .exchange import PING, PONG, WAITING
+from .pacing import WallClockPacer
+
+__all__ = ["check_rate", "judge", "warm_up"]
+
+
+def warm_up(period: float, duration: float, exchange: Any = None, *,
+            answer_timeout: float = 1.0) -> WallClockPacer:
+    """Pace ``duration`` s at ``period`` (with a DAQ round trip each period); the pacer.
+
+    Its ``late_steps`` (over one period late) and ``stats`` tell how the rate was held.
+    """
+    from cosim_master.kernel import compiled_kernel
+
+    steps = max(round(duration / period), 50)
+    pacer = WallClockPacer(period)
+    lib = compiled_kernel()
+    if lib is not None:
+        from cosim_master.kernel import binding as b
+
+        keep = b.Keep()
+        warm = b.CkWarm()
+        native = pacer.native_pacer(keep)
+        warm.pacer = ctypes.pointer(native)
+        if exchange is not None:
+            warm.header = keep.pointer(exchange.header, b.c_int64)
+            warm.word = keep.pointer(exchange.word, b.c_int32)
+        warm.n, warm.answer_timeout = steps, answer_timeout
+        lib.ck_warmup(ctypes.byref(warm))
+        pacer.absorb_native(native)
+        if warm.failed:
+            raise ScenarioError("the rate check got no answer from the virtual DAQ process "
+                                f"within {answer_timeout:g} s")
+        return pacer
+    header = exchange.header if exchange is not None else None
+    for k in range(steps):
+        pacer(k)
+        if header is not None:
+            n = int(header[PING]) + 1
+            header[PING] = n
+            if header[WAITING]:
+                exchange.futex.wake()
+            t0 = time.perf_counter()
+            while header[PONG] != n:
+                if time.perf_counter() - t0 > answer_timeout:
+                    raise ScenarioError("the rate check got no answer from the virtual DAQ "
+                                        f"process within {answer_timeout:g} s")
+    return pacer
+
+
+def check_rate(period: float, max_late_fraction: float, *, duration: float = 0.2,
+               exchange: Any = None, what: str = "") -> dict[str, Any]:
+    """Refuse (ScenarioError) a rate this machine cannot hold now; the warm-up's numbers.
+
+    On a refusal, the rate it could hold is found by halving the rate (each try
+    ``duration / 4``) and named in the message with a ``--step-size`` that would run.
+    """
+    pacer = warm_up(period, duration, exchange)
+    late = _fraction(pacer)
+    report = {"period_s": period, "steps": pacer.steps, "late_steps": pacer.late_steps,
+              "late_fraction": late, "lateness_p99_s": pacer.stats.percentile(99)}
+    if late <= max_late_fraction:
+        return report
+    held = None
+    trial = period
+    for _ in range(8):
+        trial *= 2.0
+        if _fraction(warm_up(trial, max(duration / 4, 50 * trial), exchange)) <= \
+                max_late_fraction:
+            held = trial
+            break
+    target = f"{1 / period:.6g} Hz"
+    numbers = (f"a paced warm-up of {pacer.steps} steps had {pacer.late_steps} late "
+               f"({100 * late:.2f} %, the limit is {100 * max_late_fraction:.2g} %; lateness "
+               f"p99 {1e6 * report['lateness_p99_s']:.0f} us)")
+    advice = (f"it held {1 / held:.6g} Hz: free the machine, or run at that rate or below"
+              f"{what.format(period=held)}" if held is not None else
+              f"it held no rate down to {1 / trial:.6g} Hz: the machine is too busy")
+    raise ScenarioError(f"real time cannot be held at {target} on this machine now: "
+                        f"{numbers}; {advice}")
+
+
+def _fraction(pacer: WallClockPacer) -> float:
+    return pacer.late_steps / pacer.steps if pacer.steps else math.nan
+
+
+def judge(status: RunStatus, pacer: Any, max_late_fraction: float) -> RunStatus:
+    """``status``, failed with "real time not held" if too many steps were late."""
+    steps = getattr(pacer, "steps", 0)
+    late = getattr(pacer, "late_steps", 0)
+    if not steps or late <= max_late_fraction * steps:
+        return status
+    stats = pacer.stats
+    p99 = stats.percentile(99)
+    rate = pacer.achieved_rate() if hasattr(pacer, "achieved_rate") else math.nan
+    threshold = getattr(pacer, "deadline", None)
+    within = f" more than {1e6 * threshold:.0f} us" if threshold else ""
+    reason = (f"real time not held: {late} of {steps} steps ({100 * late / steps:.2f} %, the "
+              f"limit is {100 * max_late_fraction:.2g} %) started{within} late; lateness p99 "
+              f"{1e6 * p99:.0f} us; achieved {rate:.6g} of {1 / pacer.period:.6g} steps/s")
+    if not status.ok:
+        reason = f"{status.reason}; {reason}"
+    error = status.error or {"component": None, "variable": None, "t": status.t_end,
+                             "tau": status.tau_end, "message": reason}
+    return replace(status, ok=False, reason=reason, error=error)

@@ -1,0 +1,127 @@
+"""HIL on the compiled kernel: the same numbers as Python, and honest about real time.
+
+The compiled kernel paces the steps, exchanges with the virtual DAQ in shared memory and
+runs the virtual DAQ's own loop (DAC, latency, plant FMUs, noise, ADC) in C. The Python
+loops on both sides are the truth it must equal bit for bit; the watchdog, the rate check
+and the verdict on late steps are checked by their effect.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim_master.cli import main
+from cosim_master.hil.bench import machine_stalls
+from cosim_master.hil.channels import default_channel_map
+from cosim_master.hil.exchange import WATCHDOG
+from cosim_master.hil.sim import SimDaq, SimOptions
+from cosim_master.hil.sim_plant import FmuPlantSource
+from cosim_master.kernel import compiled_kernel
+from cosim_master.observers import read_timeseries
+from cosim_master.ssp_loader import load
+
+pytestmark = pytest.mark.skipif(compiled_kernel() is None, reason="no C compiler here")
+
+
+@pytest.fixture(scope="module")
+def native1(build_dir: Path) -> Path:
+    ssp = build_dir / "scenario1_native.ssp"
+    if not ssp.exists():
+        pytest.skip("the native FMUs were not built")
+    return ssp
+
+
+def _hil(ssp: Path, out: Path, *extra: str) -> int:
+    return main(["hil", str(ssp), "--no-images", "--quiet", "--output-dir", str(out), *extra])
+
+
+def test_the_compiled_hil_path_is_bit_identical_to_the_python_one(
+        native1: Path, tmp_path: Path) -> None:
+    """Quantisation, noise past one noise block (4096 samples), one sample of latency."""
+    impaired = ["--stop-time", "0.5", "--deadline", "inf", "--rate-check", "0",
+                "--max-late-fraction", "1", "--quantisation-bits", "16", "--noise", "0.0005",
+                "--noise", "e_z=0.05", "--latency", "1"]
+    for kernel in ("python", "compiled"):
+        assert _hil(native1, tmp_path / kernel, *impaired, "--kernel", kernel) == 0
+    names, _, py = read_timeseries(tmp_path / "python")
+    _, _, c = read_timeseries(tmp_path / "compiled")
+    keep = [i for i, n in enumerate(names) if n != "plant.lateness"]  # wall-clock timing
+    assert py.shape == c.shape == (5001, len(names))
+    np.testing.assert_array_equal(c[:, keep], py[:, keep])
+    reports = [json.loads((tmp_path / k / "summary.json").read_text())["daq"]
+               for k in ("python", "compiled")]
+    assert reports[0]["process"]["registers"] == reports[1]["process"]["registers"]
+    assert reports[0]["process"]["steps"] == reports[1]["process"]["steps"] == 5001
+    # The impairments had their effect: values on the 16-bit grid of the +-10 V range.
+    lsb = 20.0 / 2**16
+    p_x = c[:, names.index("p_x")]
+    volts = p_x / default_channel_map()["p_x"].scale
+    assert np.allclose((volts + 10.0) / lsb, np.round((volts + 10.0) / lsb), atol=1e-6)
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "python"])
+def test_the_watchdog_makes_the_outputs_safe_10_ms_after_the_last_command(
+        native1: Path, kernel: str) -> None:
+    scenario = load(native1)
+    plant = scenario.component("plant")
+    cmap = default_channel_map()
+    daq = SimDaq(cmap, 1e-4, SimOptions(
+        plant=FmuPlantSource(fmu=plant.source, parameters={
+            k: v.value for k, v in plant.parameters.items()}), kernel=kernel))
+    try:
+        daq.open()
+        daq.start()
+        sample = np.zeros(len(cmap.inputs))
+        command = np.zeros(len(daq.written))
+        for _ in range(20):
+            daq.read(sample)
+            daq.write(command)
+        last = time.perf_counter()
+        header = daq._ex.header
+        while not header[WATCHDOG] and time.perf_counter() - last < 2.0:
+            pass
+        fired = time.perf_counter() - last
+        assert header[WATCHDOG] == 1
+        if fired > 0.012:
+            stalls = machine_stalls(0.3, threshold=2e-3)
+            if stalls["count"]:
+                pytest.skip(f"the machine stalls ({stalls}): the watchdog took "
+                            f"{1e3 * fired:.1f} ms")
+        assert fired <= 0.012, f"watchdog after {1e3 * fired:.1f} ms"
+        with pytest.raises(Exception, match="watchdog expired"):
+            daq.read(sample)
+    finally:
+        daq.close()
+    registers = daq.report()["process"]["registers"]
+    assert registers["u_z"] == cmap["u_z"].safe  # retracted, without a safe-state request
+
+
+def test_a_rate_this_machine_cannot_hold_is_refused_before_the_first_step(
+        native1: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    # 2 MHz: a round trip to the virtual DAQ process alone takes about a microsecond.
+    assert _hil(native1, out, "--step-size", "5e-7", "--stop-time", "0.001") == 2
+    err = capsys.readouterr().err
+    assert "real time cannot be held at 2e+06 Hz" in err and "it held" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_a_run_that_did_not_hold_real_time_ends_not_ok(
+        native1: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    # 1 MHz without the rate check: the run goes, and its steps are late.
+    assert _hil(native1, out, "--step-size", "1e-6", "--stop-time", "0.005",
+                "--rate-check", "0", "--watchdog", "0") == 1
+    summary = json.loads((out / "summary.json").read_text())
+    timing = summary["timing"]
+    assert summary["ok"] is False and summary["reason"].startswith("real time not held")
+    assert timing["late_steps"] > 0.001 * timing["paced_steps"]
+    assert f"{timing['late_steps']} of {timing['paced_steps']} steps" in summary["reason"]
+    _, _, data = read_timeseries(out)
+    assert len(data) == 5001  # everything recorded is kept
+    assert "real time not held" in capsys.readouterr().err
