@@ -41,7 +41,9 @@ SIGNAL_ROLES: dict[str, str] = {
     "e_z_star": "e_z_star",
     "pattern": "pattern",
     "eps_max": "eps_max",
+    "eps_min": "eps_min",
     "eps_bar": "eps_bar",
+    "sample_period": "sample_period",
 }
 
 

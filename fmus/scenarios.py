@@ -312,10 +312,14 @@ def scenario(name: str) -> ScenarioDef:
     )
     return ScenarioDef(name=name, title=recipe.title, description=description,
                        components=components, connections=CONNECTIONS,
-                       # the largest eps the adapter can command, checked against eps_bar
+                       # the largest eps the adapter can command, checked against eps_bar,
+                       # and the smallest (how long a scan can last, the longest tau-step)
                        signals=MappingProxyType({
                            **SIGNALS, "eps_max": "adapter.eps_fixed" if recipe.adapter == "fixed"
-                           else "adapter.eps_max"}),
+                           else "adapter.eps_max",
+                           "eps_min": "adapter.eps_fixed" if recipe.adapter == "fixed"
+                           else "adapter.eps_min",
+                           "sample_period": "xy_controller.sample_period"}),
                        step_size=ps.h, stop_time=stop_time, plant_scenario=ps,
                        stability=limit)
 

@@ -12,7 +12,9 @@ of its start. Parameters: the shared scan settings, ``xy_gain`` and ``coefficien
 (the actuator model the loops are checked against, named as the plant's parameter).
 
 Calculated parameter ``eps_bar``: the stability limit of the sampled-data XY loops
-(10 kHz) for these settings, computed at initialisation
+sampled at ``sample_period`` (10 kHz by default; our master sets it to the step it runs
+at, the longest one in the tau-uniform mode) for these settings, computed at
+initialisation
 (:func:`plant_models.stability.xy_stability_limit`); settings unstable at every eps
 fail initialisation, and a step with ``eps >= eps_bar`` fails instead of simulating a
 diverging loop. A master can compare it with the adapter's ``eps_max`` before running.
@@ -46,6 +48,9 @@ class XyControllerFmu(ComponentSlave):
         Parameter("coefficients", "published", "actuator model (eqs. tf1-tf3) the XY loops' "
                   "stability limit eps_bar is computed for: " + " | ".join(COEFFICIENT_SETS),
                   choices=tuple(COEFFICIENT_SETS)),
+        Parameter("sample_period", DEFAULT_STEP, "communication step the XY loops are sampled "
+                  "at: eps_bar is computed for it (set it to the step the master runs at)",
+                  unit="s", low=0.0, low_open=True),
     )
 
     def __init__(self, **kwargs: Any) -> None:
@@ -68,18 +73,19 @@ class XyControllerFmu(ComponentSlave):
                       description="Y actuator command (amplifier input)",
                       getter=lambda: self.u_y)
         self.add_real("eps_bar", "calculatedParameter", unit="1", variability="fixed",
-                      description="stability limit of the sampled-data XY loops (10 kHz) "
-                      "for these settings; eps must stay below it",
+                      description="stability limit of the sampled-data XY loops (sampled "
+                      "at sample_period) for these settings; eps must stay below it",
                       getter=lambda: self.eps_bar)
 
     def _build(self) -> None:
         pattern = self.scan_pattern()
         gain = self.value("xy_gain")
         coefficients = self.value("coefficients")
-        with self.configuring("xy_gain", "pattern", "n_lines", "coefficients"):
+        sample_period = self.value("sample_period")
+        with self.configuring("xy_gain", "pattern", "n_lines", "coefficients", "sample_period"):
             self._cx, self._cy = xy_controllers(pattern, self._h, gain, eps=max(self.eps, 0.0))
             self.eps_bar = xy_stability_limit(pattern, gain=gain, coefficients=coefficients,
-                                              h=DEFAULT_STEP).eps_bar
+                                              h=sample_period).eps_bar
         self.u_x = self._cx.output()
         self.u_y = self._cy.output()
 

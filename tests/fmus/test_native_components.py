@@ -212,8 +212,10 @@ def test_scan_generator_every_pattern(paths: dict[str, Path], name: str) -> None
     ({"pattern": "cycloid", "xy_gain": 500.0}, "cycloid"),
     ({"pattern": "lissajous", "coefficients": "four_digit"}, "lissajous"),
     ({"pattern": "triangular_raster", "n_lines": 200}, "triangular_raster"),
+    ({"sample_period": 1e-3}, "raster"),
+    ({"pattern": "spiral", "sample_period": 5e-5}, "spiral"),
 ], ids=["raster", "raster-20", "spiral", "cycloid-gain", "lissajous-four-digit",
-        "triangular-200"])
+        "triangular-200", "raster-1-kHz", "spiral-20-kHz"])
 def test_eps_bar_is_the_stability_limit_of_plant_models(paths: dict[str, Path], params: dict,
                                                        pattern: str) -> None:
     fmu = FmuInstance(paths["XyControllerNative"], params)
@@ -226,7 +228,7 @@ def test_eps_bar_is_the_stability_limit_of_plant_models(paths: dict[str, Path], 
         warnings.simplefilter("ignore")
         want = xy_stability_limit(spec, gain=params.get("xy_gain", 667.0),
                                   coefficients=params.get("coefficients", "published"),
-                                  h=1e-4).eps_bar
+                                  h=params.get("sample_period", 1e-4)).eps_bar
     assert math.isfinite(want) and abs(eps_bar - want) <= 1e-9 * want, (eps_bar, want)
 
 
@@ -248,8 +250,10 @@ def test_eps_bar_is_the_stability_limit_of_plant_models(paths: dict[str, Path], 
     ("XyControllerNative", {"n_lines": 1}, "parameter 'n_lines' must be >= 2, got 1"),
     ("XyControllerNative", {"xy_gain": 0.0}, "parameter 'xy_gain' must be > 0"),
     ("XyControllerNative", {"line_period": -0.01}, "parameter 'line_period' must be > 0 s"),
+    ("XyControllerNative", {"sample_period": 0.0}, "parameter 'sample_period' must be > 0 s"),
     ("XyControllerNative", {"xy_gain": 1e4},
-     "parameters 'xy_gain', 'pattern', 'n_lines', 'coefficients': SinusoidalRaster(size=4.0, "
+     "parameters 'xy_gain', 'pattern', 'n_lines', 'coefficients', 'sample_period': "
+     "SinusoidalRaster(size=4.0, "
      "line_period=0.01, n_lines=100) X axis: the XY loop is unstable already at eps = 0.001"),
     ("ZControllerNative", {"z_gain": -1.0}, "parameter 'z_gain' must be > 0"),
     ("ZControllerNative", {"z_gain": 1e6}, "Z loop (G_zo with its controller) is unstable in "
@@ -262,7 +266,8 @@ def test_eps_bar_is_the_stability_limit_of_plant_models(paths: dict[str, Path], 
     ("ScanGeneratorNative", {"scans": 0}, "parameter 'scans' must be >= 1"),
     ("ScanGeneratorNative", {"scan_size": 0.0}, "parameter 'scan_size' must be > 0 um"),
 ], ids=["sample", "a-nan", "duty", "pitch", "z-fix-none", "coefficients", "height-map",
-        "pattern", "n_lines", "xy-gain", "line-period", "xy-unstable-everywhere", "z-gain",
+        "pattern", "n_lines", "xy-gain", "line-period", "sample-period",
+        "xy-unstable-everywhere", "z-gain",
         "z-unstable-gain", "z-fix-none-loop", "z-gain-overflow", "xy-gain-overflow", "scans",
         "size"])
 def test_bad_parameter_fails_initialisation_naming_it(paths: dict[str, Path], name: str,

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim_master.observers import read_timeseries_csv
+from cosim_master.observers import read_timeseries
 from cosim_master.runner import run_scenario
 from tests.fmus.support import relative_rms
 
@@ -32,7 +32,7 @@ def native_built(build_dir: Path) -> Path:
 def _run(ssp: Path, out: Path, **options: object) -> dict[str, np.ndarray]:
     status, folder = run_scenario(ssp, output_dir=out, images=False, quiet=True, **options)
     assert status.ok, status.reason
-    names, _, data = read_timeseries_csv(folder / "timeseries.csv")
+    names, _, data = read_timeseries(folder)
     return {n: data[:, i] for i, n in enumerate(names)}
 
 
@@ -57,7 +57,9 @@ def test_the_native_scenarios_use_the_native_adapters_but_ren(native_built: Path
     ("scenario1", {"stop_time": 3.0}),
     # A fast start takes the spiral out to the grating's edges (x = +/-0.75 um) in 2 s.
     ("scenario2", {"stop_time": 2.0, "overrides": ["adapter.eps_hat0=0.15"]}),
-    ("scenario1", {"stop_time": 1.0, "tau_step": 2e-6}),
+    # eps_min 0.01: the longest step (2e-6 / eps_min = 0.2 ms) keeps the XY loops stable.
+    ("scenario1", {"stop_time": 1.0, "tau_step": 2e-6,
+                   "overrides": ["adapter.eps_min=0.01", "adapter.eps_max=0.1"]}),
 ], ids=["scenario1-3s", "scenario2-2s", "scenario1-tau-uniform"])
 def test_the_native_scenario_reproduces_the_python_one(native_built: Path, tmp_path: Path,
                                                        name: str, options: dict) -> None:

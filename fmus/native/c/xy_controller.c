@@ -95,11 +95,10 @@ eig_failed:
     return -1;
 }
 
-/* eps_bar of the sampled-data XY loops at h = NAT_DEFAULT_STEP (xy_stability_limit). */
-static int nat_eps_bar(const NatPattern *p, double gain, int set, double *eps_bar, char *err,
-                       size_t errsize) {
+/* eps_bar of the sampled-data XY loops sampled at h (xy_stability_limit). */
+static int nat_eps_bar(const NatPattern *p, double gain, int set, double h, double *eps_bar,
+                       char *err, size_t errsize) {
     const NatRealisation *plants[2] = {&NAT_GXO[set], &NAT_GYO[set]};
-    double h = NAT_DEFAULT_STEP;
     char pattern[160];
     nat_pattern_repr(p, pattern, sizeof pattern);
     *eps_bar = HUGE_VAL;
@@ -140,11 +139,12 @@ static int model_configure(NatInstance *inst, NatModel *m, int report) {
     NatValues *v = &built.v;
     NatPattern p;
     int set;
-    double gain, eps_bar;
+    double gain, eps_bar, sample_period;
     char err[512];
     if (nat_scan_pattern(inst, v, report, &p) ||
         nat_real(inst, v, P_xy_gain, report, &gain) ||
-        nat_choice(inst, v, P_coefficients, report, &set))
+        nat_choice(inst, v, P_coefficients, report, &set) ||
+        nat_real(inst, v, P_sample_period, report, &sample_period))
         return -1;
     set = nat_coefficient_set(NAT_PARAMETERS[P_coefficients].choices[set]);
     double eps = fmax(v->r[R_eps], 0.0);
@@ -160,11 +160,11 @@ static int model_configure(NatInstance *inst, NatModel *m, int report) {
         failed = nat_imc_init(&built.cy, gain, models, nat_pattern_models(&p, 1, models),
                               built.h, eps, name, err, sizeof err);
     }
-    if (!failed) failed = nat_eps_bar(&p, gain, set, &eps_bar, err, sizeof err);
+    if (!failed) failed = nat_eps_bar(&p, gain, set, sample_period, &eps_bar, err, sizeof err);
     if (failed) {
         if (report)
             nat_log(inst, fmi2Error, "%s: parameters 'xy_gain', 'pattern', 'n_lines', "
-                    "'coefficients': %s", NAT_MODEL_IDENTIFIER, err);
+                    "'coefficients', 'sample_period': %s", NAT_MODEL_IDENTIFIER, err);
         return -1;
     }
     v->r[R_eps_bar] = eps_bar;
