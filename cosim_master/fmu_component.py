@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -30,6 +30,7 @@ from fmpy.fmi2 import (
 
 from .component import VariableInfo, variables_of
 from .errors import ComponentError, ScenarioError
+from .fmu_binary import check_fmu_binary, extract_fmu
 
 __all__ = ["FmuComponent"]
 
@@ -51,13 +52,13 @@ _free.argtypes = [ctypes.c_void_p]
 _EXTRACTED: dict[tuple[Path, int, int], Path] = {}
 
 
-def _extracted(fmu: Path) -> Path:
+def _extracted(fmu: Path, component: str) -> Path:
     stat = fmu.stat()
     key = (fmu.resolve(), stat.st_size, stat.st_mtime_ns)
     if key not in _EXTRACTED:
         target = Path(tempfile.mkdtemp(prefix=f"cosim_{fmu.stem}_"))
         atexit.register(shutil.rmtree, target, True)
-        extract(str(fmu), str(target))
+        extract_fmu(fmu, target, component)  # member paths, sizes and CRCs checked
         _EXTRACTED[key] = target
     return _EXTRACTED[key]
 
@@ -166,8 +167,11 @@ class FmuComponent:
     def setup(self, t0: float, t_stop: float | None) -> None:
         """Extract and instantiate the FMU, and set up the experiment."""
         self._unzip_dir = (self.fmu_path if self.fmu_path.is_dir()
-                           else _extracted(self.fmu_path))
+                           else _extracted(self.fmu_path, self.name))
         md = self.model_description
+        # A damaged binary would kill the process inside dlopen (SIGBUS): refuse it first.
+        check_fmu_binary(self._unzip_dir, md.coSimulation.modelIdentifier, self.name,
+                         self.fmu_path)
         self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(self._unzip_dir),
                               modelIdentifier=md.coSimulation.modelIdentifier,
                               instanceName=self.name)

@@ -23,8 +23,10 @@ from fmpy.ssp.ssd import Component as SsdComponent
 from fmpy.ssp.ssd import read_ssd
 from lxml import etree
 
+from .archive import extract_members, member_problem, open_archive, read_member
 from .component import VariableInfo, variables_of
 from .errors import ScenarioError
+from .fmu_binary import check_fmu_archive
 from .scenario import (
     SIGNAL_ROLES,
     ComponentSpec,
@@ -46,6 +48,7 @@ AFM_ANNOTATION_TYPE = "org.afm-es-cosim.signals"
 _NS = {"ssd": SSD_NS, "ssc": SSC_NS, "osp": OSP_NS, "afm": AFM_NS}
 
 _variables_cache: dict[Path, dict[str, VariableInfo]] = {}
+_model_identifiers: dict[Path, str] = {}  # co-simulation model identifier per FMU
 _unpacked: dict[tuple[Path, int, int], Path] = {}  # SSP archive (path, size, mtime) -> folder
 
 
@@ -64,10 +67,8 @@ def load(path: str | Path) -> Scenario:
     root_dir, archive = _open(path)
     label = path.name
     with zipfile.ZipFile(archive) as zf:
-        try:
-            tree = etree.fromstring(zf.read("SystemStructure.ssd"))
-        except etree.XMLSyntaxError as exc:
-            raise ScenarioError(f"{label}: SystemStructure.ssd is not XML: {exc}") from exc
+        tree = _parse_ssd(label, read_member(zf, "SystemStructure.ssd", label))
+        _component_sources(label, tree)  # an archive's were checked when unpacked
         _check_binding_sources(label, tree, zf)
     if isinstance(archive, io.BytesIO):
         archive.seek(0)
@@ -86,6 +87,10 @@ def load(path: str | Path) -> Scenario:
         if element.source is None:
             raise ScenarioError(f"{label}: component {element.name!r} has no source")
         fmu = (root_dir / element.source).resolve()
+        if not fmu.is_relative_to(root_dir.resolve()):  # a folder's link that leads out
+            raise ScenarioError(f"{label}: component {element.name!r}: its source "
+                                f"{element.source!r} is outside the SSP; only paths inside "
+                                "the SSP are supported")
         if not fmu.exists():
             raise ScenarioError(f"{label}: component {element.name!r}: its FMU "
                                 f"{element.source!r} is missing from the SSP")
@@ -94,6 +99,10 @@ def load(path: str | Path) -> Scenario:
         except Exception as exc:
             raise ScenarioError(f"{label}: component {element.name!r}: cannot read "
                                 f"{element.source}: {exc}") from exc
+        identifier = _model_identifiers.get(fmu)
+        if identifier is not None and fmu.is_file():
+            # Refused here, not only when a run loads it: cosim info and sweeps see it too.
+            check_fmu_archive(fmu, identifier, element.name, where=label)
         params = _parameters(label, element.name, element.parameterBindings,
                              variables[element.name])
         components.append(ComponentSpec(element.name, fmu, MappingProxyType(params)))
@@ -131,6 +140,8 @@ def component_variables(fmu: Path) -> dict[str, VariableInfo]:
     if fmu not in _variables_cache:
         md = read_model_description(str(fmu), validate=False)
         _variables_cache[fmu] = variables_of(md)  # the same description as FmuComponent's
+        if md.coSimulation is not None:
+            _model_identifiers[fmu] = md.coSimulation.modelIdentifier
     return _variables_cache[fmu]
 
 
@@ -178,14 +189,51 @@ def _open(path: Path) -> tuple[Path, zipfile.ZipFile | io.BytesIO | str]:
     key = (path.resolve(), stat.st_size, stat.st_mtime_ns)
     if key in _unpacked:
         return _unpacked[key], str(path)
-    with zipfile.ZipFile(path) as zf:
+    label = path.name
+    with open_archive(path, label) as zf:
         if "SystemStructure.ssd" not in zf.namelist():
             raise ScenarioError(f"{path}: the archive has no SystemStructure.ssd")
+        tree = _parse_ssd(label, read_member(zf, "SystemStructure.ssd", label))
+        # Only what the SSD references is unpacked: its FMUs (the parameter sets are read
+        # from the archive). An unreferenced member, however large, is never written.
+        fmus = list(dict.fromkeys(_component_sources(label, tree)))
         target = Path(tempfile.mkdtemp(prefix=f"cosim_ssp_{path.stem}_"))
         atexit.register(shutil.rmtree, target, True)
-        zf.extractall(target)
+        try:
+            extract_members(zf, [f for f in fmus if f in zf.namelist()], target, label)
+        except BaseException:
+            shutil.rmtree(target, ignore_errors=True)
+            raise
     _unpacked[key] = target
     return target, str(path)
+
+
+def _parse_ssd(label: str, data: bytes) -> etree._Element:
+    try:
+        return etree.fromstring(data)
+    except etree.XMLSyntaxError as exc:
+        raise ScenarioError(f"{label}: SystemStructure.ssd is not XML: {exc}") from None
+
+
+def _checked_source(label: str, what: str, source: str) -> str:
+    """``source`` (an SSD reference) if it names a member inside the SSP, else refused."""
+    if "://" in source or source.startswith("file:"):
+        raise ScenarioError(f"{label}: {what}: its source {source!r} is a URI; only paths "
+                            "inside the SSP are supported")
+    problem = member_problem(source)
+    if problem is not None:
+        raise ScenarioError(f"{label}: {what}: its source {source!r} {problem}; only paths "
+                            "inside the SSP are supported")
+    return source
+
+
+def _component_sources(label: str, tree: etree._Element) -> list[str]:
+    sources = []
+    for comp in tree.iterfind(".//ssd:Component", _NS):
+        source = comp.get("source")
+        if source is not None:
+            sources.append(_checked_source(label, f"component {comp.get('name')!r}", source))
+    return sources
 
 
 def _check_parameter(label: str, component: str, name: str, type_: str | None,
@@ -224,16 +272,27 @@ def _parameters(label: str, component: str, bindings: list, variables: dict[str,
 
 
 def _check_binding_sources(label: str, tree: etree._Element, zf: zipfile.ZipFile) -> None:
-    """Every ``ParameterBinding source`` names a file of the SSP, and each .ssv is valid."""
+    """Every parameter set or mapping the SSD names is a sound file of the SSP; .ssv valid."""
     names = set(zf.namelist())
-    for comp in tree.iterfind(".//ssd:Component", _NS):
-        for binding in comp.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", _NS):
-            source = binding.get("source")
-            if source is not None and source not in names:
-                raise ScenarioError(f"{label}: component {comp.get('name')!r}: its parameter "
-                                    f"binding source {source!r} is missing from the SSP")
-            if source is not None and source.endswith(".ssv"):
-                _check_ssv(f"{label}: {source}", zf.read(source))
+    for element in (*tree.iterfind(".//ssd:ParameterBinding", _NS),
+                    *tree.iterfind(".//ssd:ParameterMapping", _NS)):
+        source = element.get("source")
+        if source is None:
+            continue
+        owner = next((a for a in element.iterancestors()
+                      if etree.QName(a).localname in ("Component", "System")), None)
+        what = (f"component {owner.get('name')!r}" if owner is not None and
+                etree.QName(owner).localname == "Component" else "system") + \
+            f": its {etree.QName(element).localname}"
+        _checked_source(label, what, source)
+        if source not in names:
+            kind = "parameter binding" if element.tag.endswith("Binding") else \
+                "parameter mapping"
+            raise ScenarioError(f"{label}: {what.rsplit(': ', 1)[0]}: its {kind} source "
+                                f"{source!r} is missing from the SSP")
+        data = read_member(zf, source, label)  # a damaged member is named here
+        if source.endswith(".ssv"):
+            _check_ssv(f"{label}: {source}", data)
 
 
 def _check_ssv(where: str, data: bytes) -> None:
