@@ -89,7 +89,7 @@ def extract_members(zf: zipfile.ZipFile, names: Iterable[str], target: Path,
         total += info.file_size
         if total > MAX_TOTAL_BYTES:
             raise ScenarioError(f"{label}: the members to extract exceed "
-                                f"{MAX_TOTAL_BYTES >> 20} MiB in total; refused")
+                                f"{_size(MAX_TOTAL_BYTES)} in total; refused")
         dest = target.joinpath(*PurePosixPath(info.filename.replace("\\", "/")).parts)
         if info.is_dir():
             dest.mkdir(parents=True, exist_ok=True)
@@ -124,8 +124,12 @@ def _check_size(info: zipfile.ZipInfo, label: str, cap: int) -> None:
 
 
 def _too_large(label: str, name: str, size: int, cap: int) -> str:
-    return (f"{label}: member {name!r} is {size} bytes, above the limit of {cap >> 20} MiB "
+    return (f"{label}: member {name!r} is {size} bytes, above the limit of {_size(cap)} "
             "a member may have; refused")
+
+
+def _size(n: int) -> str:
+    return f"{n >> 20} MiB" if n >= 1 << 20 else f"{n} bytes"
 
 
 def _damaged(label: str, name: str, exc: BaseException) -> str:

@@ -87,10 +87,6 @@ def load(path: str | Path) -> Scenario:
         if element.source is None:
             raise ScenarioError(f"{label}: component {element.name!r} has no source")
         fmu = (root_dir / element.source).resolve()
-        if not fmu.is_relative_to(root_dir.resolve()):  # a folder's link that leads out
-            raise ScenarioError(f"{label}: component {element.name!r}: its source "
-                                f"{element.source!r} is outside the SSP; only paths inside "
-                                "the SSP are supported")
         if not fmu.exists():
             raise ScenarioError(f"{label}: component {element.name!r}: its FMU "
                                 f"{element.source!r} is missing from the SSP")
