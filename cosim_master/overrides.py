@@ -1,8 +1,10 @@
 """Command-line parameter overrides: ``-p component.variable=value`` over the file's values.
 
 ``-p variable=value`` (no component) sets that parameter in every component that
-has it: the scan settings (``n_lines``, ``line_period``, ``scan_size``) live in
-the scan generator, the XY controller and the adapter alike and must agree.
+has it: the scan settings (``n_lines``, ``line_period``, ``scan_size``, ``pattern``)
+live in the scan generator, the XY controller and the adapter alike and must agree.
+A scenario whose components disagree on one of them, from its files or from the
+overrides, is refused (:func:`check_shared_settings`) naming both components.
 """
 
 from __future__ import annotations
@@ -13,7 +15,12 @@ from .errors import ScenarioError
 from .scenario import ParameterValue, Scenario
 from .ssp_loader import component_variables, parse_value
 
-__all__ = ["apply_overrides", "parse_assignment"]
+__all__ = ["SHARED_SCAN_SETTINGS", "apply_overrides", "check_shared_settings",
+           "parse_assignment"]
+
+# Parameters that mean the same scan wherever they appear: the scan generator draws it,
+# the XY controller's internal models and the adapter's line window must match it.
+SHARED_SCAN_SETTINGS = ("n_lines", "line_period", "scan_size", "pattern")
 
 
 def parse_assignment(text: str) -> tuple[str | None, str, str]:
@@ -52,7 +59,56 @@ def apply_overrides(scenario: Scenario, assignments: Sequence[str]) -> Scenario:
             parsed = parse_value(info.type, value, f"-p {text}")
             scenario = scenario.with_parameters(
                 target, {var: ParameterValue(info.type, parsed, "command line", info.unit)})
+    check_shared_settings(scenario)
     return scenario
+
+
+def check_shared_settings(scenario: Scenario) -> None:
+    """Refuse a scenario whose components disagree on a shared scan setting.
+
+    Each component's value is the scenario's (file or override), else the FMU's start
+    value. Pattern names are compared by the pattern they name (``raster`` is
+    ``sinusoidal_raster``).
+
+    Raises
+    ------
+    ScenarioError
+        Naming both components, their values and where each came from, and the
+        ``-p`` that sets them together.
+    """
+    for name in SHARED_SCAN_SETTINGS:
+        seen: list[tuple[str, object, str]] = []  # (component, value, origin)
+        for spec in scenario.components:
+            info = component_variables(spec.source).get(name)
+            if info is None or info.causality != "parameter":
+                continue
+            given = spec.parameters.get(name)
+            if given is not None:
+                value, origin = given.value, given.origin
+            elif info.start is not None:
+                value = parse_value(info.type, info.start, f"{spec.name}.{name} start value")
+                origin = f"the start value of {spec.source.name}"
+            else:
+                continue
+            for other, other_value, other_origin in seen:
+                if _same(name, value, other_value):
+                    continue
+                # Suggest the value the user typed, if one side came from the command line.
+                wanted = value if origin == "command line" else other_value
+                raise ScenarioError(
+                    f"{scenario.path.name}: the shared scan setting {name!r} disagrees: "
+                    f"{other}.{name} = {other_value} ({other_origin}) but {spec.name}.{name} "
+                    f"= {value} ({origin}); every component must use the same {name}: set "
+                    f"them together with -p {name}={wanted}")
+            seen.append((spec.name, value, origin))
+
+
+def _same(name: str, a: object, b: object) -> bool:
+    if name == "pattern":
+        from plant_models.scan_patterns import PATTERNS
+
+        return PATTERNS.get(str(a), a) is PATTERNS.get(str(b), b) or a == b
+    return a == b
 
 
 def _settable(info: object) -> bool:

@@ -37,8 +37,8 @@ from .scenario import (
     SignalRef,
 )
 
-__all__ = ["AFM_ANNOTATION_TYPE", "AFM_NS", "OSP_NS", "component_variables", "load",
-           "parse_value"]
+__all__ = ["AFM_ANNOTATION_TYPE", "AFM_NS", "INT32_MAX", "INT32_MIN", "OSP_NS",
+           "component_variables", "load", "parse_value"]
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -46,6 +46,8 @@ OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 AFM_NS = "urn:afm-es-cosim:ssp:1"
 AFM_ANNOTATION_TYPE = "org.afm-es-cosim.signals"
 _NS = {"ssd": SSD_NS, "ssc": SSC_NS, "osp": OSP_NS, "afm": AFM_NS}
+
+INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1  # fmi2Integer: a 32-bit signed int
 
 _variables_cache: dict[Path, dict[str, VariableInfo]] = {}
 _model_identifiers: dict[Path, str] = {}  # co-simulation model identifier per FMU
@@ -142,26 +144,38 @@ def component_variables(fmu: Path) -> dict[str, VariableInfo]:
 
 
 def parse_value(type_: str, text: str | float | int | bool, where: str) -> float | int | bool | str:
-    """Convert ``text`` to a value of FMI type ``type_``; the error names ``where``."""
+    """Convert ``text`` to a value of FMI type ``type_``; the error names ``where``.
+
+    An Integer (or Enumeration) must fit fmi2Integer, a 32-bit signed C int: a larger value
+    would wrap silently inside the FMU (``n_lines=4294967396`` ran with 100 lines).
+    """
     try:
-        if type_ == "Real":
-            return float(text)
-        if type_ in ("Integer", "Enumeration"):
-            if isinstance(text, str) and not text.strip().lstrip("+-").isdigit():
-                raise ValueError(text)
-            return int(text)
-        if type_ == "Boolean":
-            if isinstance(text, bool):
-                return text
-            lowered = str(text).strip().lower()
-            if lowered in ("true", "1"):
-                return True
-            if lowered in ("false", "0"):
-                return False
-            raise ValueError(text)
-        return str(text)
+        value = _parse(type_, text)
     except (TypeError, ValueError):
         raise ScenarioError(f"{where}: {text!r} is not a valid {type_} value") from None
+    if type_ in ("Integer", "Enumeration") and not INT32_MIN <= value <= INT32_MAX:
+        raise ScenarioError(f"{where}: {text!r} is outside the range of an FMI 2 {type_} "
+                            f"({INT32_MIN} to {INT32_MAX})")
+    return value
+
+
+def _parse(type_: str, text: str | float | int | bool) -> float | int | bool | str:
+    if type_ == "Real":
+        return float(text)
+    if type_ in ("Integer", "Enumeration"):
+        if isinstance(text, str) and not text.strip().lstrip("+-").isdigit():
+            raise ValueError(text)
+        return int(text)
+    if type_ == "Boolean":
+        if isinstance(text, bool):
+            return text
+        lowered = str(text).strip().lower()
+        if lowered in ("true", "1"):
+            return True
+        if lowered in ("false", "0"):
+            return False
+        raise ValueError(text)
+    return str(text)
 
 
 # -- helpers -------------------------------------------------------------------------------
