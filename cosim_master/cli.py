@@ -10,6 +10,7 @@ import argparse
 import json
 import os
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -96,6 +97,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from fmus.build import build_all
     from fmus.fmu_builder import FmuBuildError
 
+    # A folder that cannot be made is bad input (exit 2, by main); what fails while
+    # building is a failed build (exit 1).
+    args.output_dir.mkdir(parents=True, exist_ok=True)
     try:
         built = build_all(args.output_dir, log=None if args.quiet else print)
     except (FmuBuildError, ValueError, TypeError, OSError) as exc:
@@ -140,7 +144,12 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command."""
     parser = argparse.ArgumentParser(
         prog="cosim", description="Adaptive AFM scan co-simulation: build FMUs and SSP "
-        "scenarios, run them, reproduce the paper.")
+        "scenarios, run them, reproduce the paper.",
+        epilog="Exit status: 0 done; 1 the run (or build, sweep, reproduction) failed or "
+        "lost outputs, summary.json says how; 2 refused before the first step (bad input). "
+        "Errors are one line; --debug adds the traceback.")
+    parser.add_argument("--debug", action="store_true",
+                        help="print the traceback of an error after its one-line message")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in _SUBCOMMANDS:
         add(sub)
@@ -156,12 +165,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return func(args)
     except (ScenarioError, ComponentError) as exc:
-        print(f"cosim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return _error(args, str(exc), 2)
     except OSError as exc:  # a missing file, an output folder under a file, no permission
         what = f"{exc.filename}: {exc.strerror}" if exc.filename is not None else str(exc)
-        print(f"cosim {args.command}: error: {what}", file=sys.stderr)
-        return 2
+        return _error(args, what, 2)
+    except KeyboardInterrupt:  # outside a run's own handling (loading, building)
+        return _error(args, "interrupted", 130)
+    except Exception as exc:
+        # Not a refusal we foresaw: still one line, and never a silent success.
+        return _error(args, f"unexpected {type(exc).__name__}: {exc} (cosim --debug "
+                      f"{args.command} ... shows where)", 1)
+
+
+def _error(args: argparse.Namespace, message: str, code: int) -> int:
+    """Print the one-line error (after the traceback with ``--debug``); return ``code``."""
+    if getattr(args, "debug", False):
+        traceback.print_exc()
+    print(f"cosim {args.command}: error: {' '.join(message.split())}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

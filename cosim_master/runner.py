@@ -13,7 +13,8 @@ from typing import Any
 
 from .execution import RunOptions, build_execution
 from .observers import default_observers
-from .observers.base import Observer, RunStatus
+from .observers.base import GuardedObservers, Observer, RunStatus
+from .output_lock import OutputLock
 from .overrides import apply_overrides
 from .ssp_loader import load
 
@@ -41,8 +42,15 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
     execution = build_execution(scenario, options, out, factories=factories)
     if observers is None:
         observers = default_observers(out, images=images, plot=images, quiet=quiet)
-    # The folder is made once the run is accepted (also by the checks after initialisation),
-    # so a refused run leaves none; failing to make it refuses the run.
-    status = execution.run(observers, on_start=lambda info: info.output_dir.mkdir(
-        parents=True, exist_ok=True))
-    return status, out
+    # An observer that fails is detached, the others go on, and the status says what was
+    # lost (the run is then not ok).
+    guarded = GuardedObservers(observers)
+    # The folder is made and locked once the run is accepted (also by the checks after
+    # initialisation), so a refused run leaves none; failing to make it, or another run
+    # holding it, refuses the run.
+    lock = OutputLock(out)
+    try:
+        status = execution.run(guarded.observers, on_start=lambda info: lock.acquire())
+    finally:
+        lock.release()
+    return guarded.status(status), out

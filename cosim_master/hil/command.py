@@ -1,13 +1,14 @@
 """The ``cosim hil`` command line: its options, and turning them into :class:`HilOptions`.
 
 This module's one job is the command-line surface of the HIL master. It imports only
-``argparse`` at module level, so that building the ``cosim`` parser stays cheap; the
-runner is imported when the command runs.
+``argparse`` and ``sys`` at module level, so that building the ``cosim`` parser stays
+cheap; the runner is imported when the command runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -151,8 +152,11 @@ def hil_command(args: argparse.Namespace) -> int:
 
     result = run_hil(args.ssp, options_from_args(args))
     status = result.status
-    if not args.quiet:
-        print(f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
-              f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in "
-              f"{result.output_dir}")
+    line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
+            f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in "
+            f"{result.output_dir}")
+    if not status.ok:
+        print(line, file=sys.stderr)  # a failure is reported even with --quiet
+    elif not args.quiet:
+        print(line)
     return 0 if status.ok else 1

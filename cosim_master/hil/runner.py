@@ -27,8 +27,9 @@ from typing import Any
 from cosim_master.errors import ScenarioError
 from cosim_master.execution import RunOptions, build_execution
 from cosim_master.observers import default_observers
-from cosim_master.observers.base import RunStatus
+from cosim_master.observers.base import GuardedObservers, RunStatus
 from cosim_master.observers.progress import ProgressObserver
+from cosim_master.output_lock import OutputLock
 from cosim_master.overrides import apply_overrides
 from cosim_master.scenario import Scenario
 from cosim_master.ssp_loader import load
@@ -175,12 +176,18 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
     standard = default_observers(out, images=options.images, plot=options.images,
                                  progress=False)
     timing = TimingObserver(report, stream=None if options.quiet else sys.stderr)
-    observers = [DeferredObservers(standard), timing,
-                 ProgressObserver(quiet=options.quiet)]
-    with _stop_at_step_boundary(driver.pacer):
-        status = execution.run(observers)
-    return HilResult(status=status, output_dir=out, report=timing.result or report(),
-                     plan=plan)
+    # A failing observer is detached and the status says what was lost (then not ok).
+    guarded = GuardedObservers([])
+    observers = guarded.wrap([DeferredObservers(guarded.wrap(standard)), timing,
+                              ProgressObserver(quiet=options.quiet)])
+    lock = OutputLock(out)  # another run in this folder refuses this one
+    try:
+        with _stop_at_step_boundary(driver.pacer):
+            status = execution.run(observers, on_start=lambda info: lock.acquire())
+    finally:
+        lock.release()
+    return HilResult(status=guarded.status(status), output_dir=out,
+                     report=timing.result or report(), plan=plan)
 
 
 def make_driver(options: HilOptions, plan: HilPlan, scenario: Scenario, h: float) -> Any:

@@ -13,20 +13,25 @@ is a view into the master's reusable buffer; an observer copies whatever it keep
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+import os
+import sys
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
 __all__ = [
+    "GuardedObservers",
     "Observer",
     "RunInfo",
     "RunStatus",
     "column_indices",
     "missing_columns",
     "scan_index",
+    "write_atomically",
 ]
 
 
@@ -143,6 +148,9 @@ class RunStatus:
         Wall-clock duration of the run, in s.
     error : dict or None
         On failure: ``{"component", "variable", "t", "tau", "message"}``.
+    outputs_lost : tuple of str
+        Observers that failed and were detached, each as ``"Name in hook: message"``; a
+        run with any is not ok (see :class:`GuardedObservers`).
     """
 
     ok: bool
@@ -152,6 +160,7 @@ class RunStatus:
     tau_end: float
     wall_time_s: float
     error: dict[str, Any] | None = None
+    outputs_lost: tuple[str, ...] = ()
 
 
 class Observer:
@@ -176,6 +185,110 @@ class Observer:
 
     def finished(self, status: RunStatus) -> None:
         """Write final results; called once, also after a failure."""
+
+
+class GuardedObservers:
+    """A run's observers, each behind a guard that detaches it when it raises.
+
+    The others go on writing, but the loss is kept: the status every later ``finished``
+    receives, and :meth:`status` returns for the run, is not ok and names the lost
+    outputs. Without this a run whose files could not be written said "done" and exited 0.
+
+    Parameters
+    ----------
+    observers : sequence of Observer
+        The observers, in the order they are called.
+    stream : text stream, optional
+        Where one line per failure goes when it happens (``sys.stderr`` by default).
+
+    Attributes
+    ----------
+    observers : list of Observer
+        The guarded observers, to hand to the execution.
+    lost : list of str
+        ``"Name in hook: message"`` for each observer that failed.
+    """
+
+    def __init__(self, observers: Sequence[Observer], stream: TextIO | None = None) -> None:
+        self.lost: list[str] = []
+        self._stream = stream
+        self.observers: list[Observer] = self.wrap(observers)
+
+    def wrap(self, observers: Sequence[Observer]) -> list[Observer]:
+        """More observers guarded by this set (an observer that feeds others, say)."""
+        return [_Guard(obs, self) for obs in observers]
+
+    def status(self, status: RunStatus) -> RunStatus:
+        """``status`` with the outputs lost so far; not ok if there are any."""
+        if not self.lost or tuple(self.lost) == status.outputs_lost:
+            return status
+        lost = tuple(self.lost)
+        note = "outputs lost: " + "; ".join(lost)
+        error = status.error if status.error is not None else {
+            "component": None, "variable": None, "t": status.t_end,
+            "tau": None if math.isnan(status.tau_end) else status.tau_end, "message": note}
+        reason = status.reason.split("; outputs lost: ")[0]
+        return replace(status, ok=False, reason=f"{reason}; {note}", error=error,
+                       outputs_lost=lost)
+
+    def _failed(self, observer: Observer, hook: str, exc: Exception) -> None:
+        entry = f"{type(observer).__name__} in {hook}: {exc}"
+        self.lost.append(entry)
+        stream = self._stream if self._stream is not None else sys.stderr
+        try:
+            print(f"cosim: warning: observer {entry}; it is detached and its output lost, "
+                  "the run goes on", file=stream)
+        except (OSError, ValueError):  # the stream itself may be what failed
+            pass
+
+
+class _Guard(Observer):
+    """Forwards to one observer until it raises once."""
+
+    def __init__(self, observer: Observer, owner: GuardedObservers) -> None:
+        self.observer = observer
+        self._owner = owner
+        self._live = True
+
+    def simulation_initialized(self, info: RunInfo) -> None:
+        self._call("simulation_initialized", info)
+
+    def block_complete(self, block: np.ndarray) -> None:
+        self._call("block_complete", block)
+
+    def finished(self, status: RunStatus) -> None:
+        self._call("finished", self._owner.status(status))
+
+    def _call(self, hook: str, *args: Any) -> None:
+        if not self._live:
+            return
+        try:
+            getattr(self.observer, hook)(*args)
+        except Exception as exc:
+            self._live = False
+            self._owner._failed(self.observer, hook, exc)
+
+
+def write_atomically(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that a reader, or a crash, never sees half of it.
+
+    The text goes to a unique temporary file beside ``path``, is flushed to disk, and
+    replaces ``path`` in one rename; on any failure the temporary file is removed and
+    ``path`` is left as it was.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
+                                     suffix=".partial")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as file:
+            file.write(text)
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
 
 
 def column_indices(info: RunInfo, names: tuple[str, ...] | list[str], who: str) -> list[int]:

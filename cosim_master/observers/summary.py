@@ -3,6 +3,8 @@
 Contents
 --------
 - ``scenario``, ``ok``, ``reason``, ``error`` (the master's error dict on failure, else null),
+  ``outputs_lost`` (observers that failed and were detached, see
+  :class:`~cosim_master.observers.base.GuardedObservers`; a run with any is not ok),
   ``steps``, ``rows`` (recorded), ``t_end``, ``tau_end`` (reached), ``wall_time_s``.
 - ``scan_complete``: tau reached ``info.tau_end`` in a recorded row, or the master said
   ``"scan complete"``.
@@ -46,14 +48,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .base import Observer, RunInfo, RunStatus
+from .base import Observer, RunInfo, RunStatus, write_atomically
 
 __all__ = ["RunningStats", "SummaryObserver"]
 
@@ -238,6 +239,7 @@ class SummaryObserver(Observer):
             "ok": status.ok,
             "reason": status.reason,
             "error": status.error,
+            "outputs_lost": list(status.outputs_lost),
             "scan_complete": complete,
             "scan_duration_s": duration,
             "steps": status.steps,
@@ -274,12 +276,9 @@ class SummaryObserver(Observer):
         }
         self.summary = _jsonable(summary)
         self.path = self._requested_path or Path(info.output_dir) / FILE_NAME
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        partial = self.path.with_name(self.path.name + ".partial")
         # allow_nan=False: _jsonable turned NaN into null, keep the file strict JSON.
-        partial.write_text(json.dumps(self.summary, indent=2, allow_nan=False) + "\n",
-                           encoding="utf-8")
-        os.replace(partial, self.path)
+        write_atomically(self.path, json.dumps(self.summary, indent=2, allow_nan=False)
+                         + "\n")
 
     def _find_crossings(self, time: np.ndarray, tau: np.ndarray) -> None:
         """Record the time at which tau passes each scan end, interpolating between rows."""
