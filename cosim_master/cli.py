@@ -60,6 +60,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         mode=args.algorithm, images=not args.no_images, quiet=args.quiet)
     line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
             f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in {out_dir}")
+    for warning in status.warnings:
+        print(f"cosim run: warning: {warning}", file=sys.stderr)
     if not status.ok:
         print(line, file=sys.stderr)  # a failure is reported even with --quiet
     elif not args.quiet:

@@ -139,6 +139,9 @@ class FmuComponent:
         self.variables: dict[str, VariableInfo] = variables_of(md)
         self.can_handle_variable_step = bool(md.coSimulation.canHandleVariableCommunicationStepSize)
         self.messages: list[str] = []
+        # fmi2Warning is not a failure: the run goes on, the warnings are counted.
+        self.warnings = 0
+        self.first_warning: str | None = None
         self._unzip_dir: Path | None = None
         self._fmu: FMU2Slave | None = None
         self._component: Any = None
@@ -283,14 +286,14 @@ class FmuComponent:
         if self._n_real_out:
             status = self._get_real(self._component, self._real_out_vrs, self._n_real_out,
                                     self._real_out_ptr)
-            if status > 1:
-                self._fail("fmi2GetReal", status)
+            if status:
+                self._status("fmi2GetReal", status)
             if self._real_out_scatter is not None:
                 self._bus[self._real_out_scatter] = self._real_out_buf
         for getter, port in self._typed_out:
             status = getter(self._component, port.vrs, port.n, port.values)
-            if status > 1:
-                self._fail(getter.__name__, status)
+            if status:
+                self._status(getter.__name__, status)
             self._bus[port.slots] = port.view
 
     def write_inputs(self) -> None:
@@ -299,19 +302,19 @@ class FmuComponent:
             np.take(self._bus, self._real_in_slots, out=self._real_in_buf)
             status = self._set_real(self._component, self._real_in_vrs, self._n_real_in,
                                     self._real_in_ptr)
-            if status > 1:
-                self._fail("fmi2SetReal", status)
+            if status:
+                self._status("fmi2SetReal", status)
         for setter, port in self._typed_in:
             port.view[:] = self._bus[port.slots]
             status = setter(self._component, port.vrs, port.n, port.values)
-            if status > 1:
-                self._fail(setter.__name__, status)
+            if status:
+                self._status(setter.__name__, status)
 
     def do_step(self, t: float, h: float) -> None:
         """Advance the FMU from ``t`` to ``t + h``."""
         status = self._do_step(self._component, t, h, 1)
-        if status > 1:
-            self._fail("fmi2DoStep", status)
+        if status:
+            self._status("fmi2DoStep", status, t)
 
     # -- outside the hot path ----------------------------------------------------------------
     def get_values(self, names: Sequence[str]) -> list[float | int | bool | str]:
@@ -360,6 +363,23 @@ class FmuComponent:
         except Exception as exc:
             raise ComponentError(self.name, f"{what} failed: {exc}", variable=variable) from exc
 
+    def _status(self, what: str, status: int, t: float | None = None) -> None:
+        """A status other than fmi2OK: count a warning, fail on anything worse."""
+        if status != 1:
+            self._fail(what, status)
+        self.warnings += 1
+        if self.first_warning is None:
+            self.first_warning = self._detail(what if t is None else f"{what} at t = {t:.6g} s",
+                                              status)
+
+    def warning_report(self) -> str | None:
+        """One line on the fmi2Warning statuses returned so far, or None if there were none."""
+        if not self.warnings:
+            return None
+        return (f"component {self.name!r} returned fmi2Warning {self.warnings} time"
+                f"{'s' if self.warnings > 1 else ''} (the run went on); the first: "
+                f"{self.first_warning}")
+
     def _fail(self, what: str, status: int) -> None:
         self._fatal = self._fatal or status >= 4
         self._error = self._error or status >= 3
@@ -368,6 +388,8 @@ class FmuComponent:
     def _detail(self, what: str, status: int) -> str:
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         text = f"{what} returned {label}"
+        if status == 2:  # fmi2Discard asks for a retry with a smaller step
+            text += " (a fixed-step master without rollback cannot retry the step)"
         if self.messages:
             said = [_PYTHONFMU_PREFIX.sub("", m).strip() for m in self.messages[-3:]]
             text += "; the FMU said: " + " | ".join(said)

@@ -13,7 +13,7 @@ from typing import Any
 
 from .execution import RunOptions, build_execution
 from .observers import default_observers
-from .observers.base import GuardedObservers, Observer, RunStatus
+from .observers.base import GuardedObservers, Observer, RunStatus, component_warnings
 from .output_lock import OutputLock
 from .overrides import apply_overrides
 from .ssp_loader import load
@@ -43,8 +43,9 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
     if observers is None:
         observers = default_observers(out, images=images, plot=images, quiet=quiet)
     # An observer that fails is detached, the others go on, and the status says what was
-    # lost (the run is then not ok).
-    guarded = GuardedObservers(observers)
+    # lost (the run is then not ok); fmi2Warning statuses are counted into it too.
+    guarded = GuardedObservers(observers,
+                               warnings=lambda: component_warnings(execution.components))
     # The folder is made and locked once the run is accepted (also by the checks after
     # initialisation), so a refused run leaves none; failing to make it, or another run
     # holding it, refuses the run.

@@ -16,7 +16,7 @@ import math
 import os
 import sys
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
@@ -29,6 +29,7 @@ __all__ = [
     "RunInfo",
     "RunStatus",
     "column_indices",
+    "component_warnings",
     "missing_columns",
     "scan_index",
     "write_atomically",
@@ -151,6 +152,9 @@ class RunStatus:
     outputs_lost : tuple of str
         Observers that failed and were detached, each as ``"Name in hook: message"``; a
         run with any is not ok (see :class:`GuardedObservers`).
+    warnings : tuple of str
+        One line per component that returned fmi2Warning (how often, the first one); the
+        run went on.
     """
 
     ok: bool
@@ -161,6 +165,7 @@ class RunStatus:
     wall_time_s: float
     error: dict[str, Any] | None = None
     outputs_lost: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
 
 class Observer:
@@ -200,6 +205,9 @@ class GuardedObservers:
         The observers, in the order they are called.
     stream : text stream, optional
         Where one line per failure goes when it happens (``sys.stderr`` by default).
+    warnings : callable, optional
+        Returns the run's warning lines so far (see ``RunStatus.warnings``), for the
+        status; the components' ``warning_report()`` by :func:`component_warnings`.
 
     Attributes
     ----------
@@ -209,9 +217,11 @@ class GuardedObservers:
         ``"Name in hook: message"`` for each observer that failed.
     """
 
-    def __init__(self, observers: Sequence[Observer], stream: TextIO | None = None) -> None:
+    def __init__(self, observers: Sequence[Observer], stream: TextIO | None = None,
+                 warnings: Callable[[], Sequence[str]] | None = None) -> None:
         self.lost: list[str] = []
         self._stream = stream
+        self._warnings = warnings
         self.observers: list[Observer] = self.wrap(observers)
 
     def wrap(self, observers: Sequence[Observer]) -> list[Observer]:
@@ -219,7 +229,9 @@ class GuardedObservers:
         return [_Guard(obs, self) for obs in observers]
 
     def status(self, status: RunStatus) -> RunStatus:
-        """``status`` with the outputs lost so far; not ok if there are any."""
+        """``status`` with the warnings and the outputs lost so far; not ok if any is lost."""
+        if self._warnings is not None:
+            status = replace(status, warnings=tuple(self._warnings()))
         if not self.lost or tuple(self.lost) == status.outputs_lost:
             return status
         lost = tuple(self.lost)
@@ -240,6 +252,17 @@ class GuardedObservers:
                   "the run goes on", file=stream)
         except (OSError, ValueError):  # the stream itself may be what failed
             pass
+
+
+def component_warnings(components: Mapping[str, Any]) -> list[str]:
+    """The ``warning_report()`` lines of the components that have one to give."""
+    lines = []
+    for component in components.values():
+        report = getattr(component, "warning_report", None)
+        line = report() if report is not None else None
+        if line:
+            lines.append(line)
+    return lines
 
 
 class _Guard(Observer):

@@ -5,6 +5,8 @@ Contents
 - ``scenario``, ``ok``, ``reason``, ``error`` (the master's error dict on failure, else null),
   ``outputs_lost`` (observers that failed and were detached, see
   :class:`~cosim_master.observers.base.GuardedObservers`; a run with any is not ok),
+  ``warnings`` (per component that returned fmi2Warning: how often and the first; the run
+  went on),
   ``steps``, ``rows`` (recorded), ``t_end``, ``tau_end`` (reached), ``wall_time_s``.
 - ``scan_complete``: tau reached ``info.tau_end`` in a recorded row, or the master said
   ``"scan complete"``.
@@ -240,6 +242,7 @@ class SummaryObserver(Observer):
             "reason": status.reason,
             "error": status.error,
             "outputs_lost": list(status.outputs_lost),
+            "warnings": list(status.warnings),
             "scan_complete": complete,
             "scan_duration_s": duration,
             "steps": status.steps,

@@ -68,7 +68,9 @@ def test_a_member_above_the_cap_is_refused_and_an_unreferenced_one_ignored(
     # unused: never read, so the cap does not concern it (the missing FMU is what fails)
     err = _refused(big_unused, capsys)
     assert "its FMU 'resources/XyControllerNative.fmu' is missing" in err
-    err = _refused(build_dir / SSP, capsys)
+    fresh = tmp_path / "fresh.ssp"  # a copy: the loader unpacks an archive once a process
+    shutil.copy(build_dir / SSP, fresh)
+    err = _refused(fresh, capsys)
     assert f"member '{XY}' is {size} bytes, above the limit of {size - 1} bytes" in err
 
 
