@@ -72,7 +72,8 @@ _RUN_KEYS = ("scans", "stop_time", "step_size", "record_every", "timeseries", "i
 _RANGE_KEYS = frozenset({"start", "stop", "num", "step", "scale"})
 # Top-level fields of summary.json (cosim_master.observers.summary), and the shape of
 # its statistics block: statistics.<column>.<window>.<statistic>.
-_SUMMARY_KEYS = ("scenario", "ok", "reason", "error", "scan_complete", "scan_duration_s",
+_SUMMARY_KEYS = ("scenario", "ok", "reason", "error", "outputs_lost", "warnings",
+                 "scan_complete", "scan_duration_s",
                  "steps", "rows", "t_start", "t_end", "tau_end", "wall_time_s",
                  "real_time_factor", "windows", "statistics", "scans", "run", "extra")
 _WINDOWS = ("scan", "second_half", "steady_state")
