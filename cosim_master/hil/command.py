@@ -155,6 +155,8 @@ def hil_command(args: argparse.Namespace) -> int:
     line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
             f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in "
             f"{result.output_dir}")
+    for warning in status.warnings:
+        print(f"cosim hil: warning: {warning}", file=sys.stderr)
     if not status.ok:
         print(line, file=sys.stderr)  # a failure is reported even with --quiet
     elif not args.quiet:

@@ -27,7 +27,7 @@ from typing import Any
 from cosim_master.errors import ScenarioError
 from cosim_master.execution import RunOptions, build_execution
 from cosim_master.observers import default_observers
-from cosim_master.observers.base import GuardedObservers, RunStatus
+from cosim_master.observers.base import GuardedObservers, RunStatus, component_warnings
 from cosim_master.observers.progress import ProgressObserver
 from cosim_master.output_lock import OutputLock
 from cosim_master.overrides import apply_overrides
@@ -151,43 +151,40 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
 
     out = Path(options.output_dir) if options.output_dir is not None else \
         Path("results") / f"{scenario.name}-hil"
-    out.mkdir(parents=True, exist_ok=True)
-    plant = options.loops.plant
-    record = tuple(dict.fromkeys((*options.record, f"{plant}.lateness")))
-    meta = {"ssp": str(ssp), "overrides": list(options.overrides), "algorithm": "gauss-seidel",
-            "hil": {"daq": options.daq, "channels": cmap.source, "notes": list(plan.notes),
-                    "hardware_closes_z": options.loops.hardware_closes_z}}
-    run_options = RunOptions(step_size=h, stop_time=options.stop_time, scans=options.scans,
-                             record_every=options.record_every, record=record,
-                             block_rows=1024, extra=meta, pacer=driver.pacer)
-    execution = build_execution(plan.scenario, run_options, out, factories={plant: make_daq})
+    # Locked before the DAQ is touched: another run in this folder refuses this one.
+    with OutputLock(out):
+        plant = options.loops.plant
+        record = tuple(dict.fromkeys((*options.record, f"{plant}.lateness")))
+        meta = {"ssp": str(ssp), "overrides": list(options.overrides), "algorithm": "gauss-seidel",
+                "hil": {"daq": options.daq, "channels": cmap.source, "notes": list(plan.notes),
+                        "hardware_closes_z": options.loops.hardware_closes_z}}
+        run_options = RunOptions(step_size=h, stop_time=options.stop_time, scans=options.scans,
+                                 record_every=options.record_every, record=record,
+                                 block_rows=1024, extra=meta, pacer=driver.pacer)
+        execution = build_execution(plan.scenario, run_options, out, factories={plant: make_daq})
 
-    def report() -> dict[str, Any]:
-        timing = dict(driver.pacer.report())
-        timing["deadline_misses"] = driver.deadline_misses
-        timing["deadline_policy"] = options.policy.describe()
-        daq = dict(driver.report())
-        daq["safe_state"] = made[0].safe_state if made else None
-        daq["zero_outputs"] = list(plan.zero_outputs)
-        daq["hardware_closes_z"] = options.loops.hardware_closes_z
-        daq["notes"] = list(plan.notes)
-        return {"timing": timing, "daq": daq}
+        def report() -> dict[str, Any]:
+            timing = dict(driver.pacer.report())
+            timing["deadline_misses"] = driver.deadline_misses
+            timing["deadline_policy"] = options.policy.describe()
+            daq = dict(driver.report())
+            daq["safe_state"] = made[0].safe_state if made else None
+            daq["zero_outputs"] = list(plan.zero_outputs)
+            daq["hardware_closes_z"] = options.loops.hardware_closes_z
+            daq["notes"] = list(plan.notes)
+            return {"timing": timing, "daq": daq}
 
-    standard = default_observers(out, images=options.images, plot=options.images,
-                                 progress=False)
-    timing = TimingObserver(report, stream=None if options.quiet else sys.stderr)
-    # A failing observer is detached and the status says what was lost (then not ok).
-    guarded = GuardedObservers([])
-    observers = guarded.wrap([DeferredObservers(guarded.wrap(standard)), timing,
-                              ProgressObserver(quiet=options.quiet)])
-    lock = OutputLock(out)  # another run in this folder refuses this one
-    try:
+        standard = default_observers(out, images=options.images, plot=options.images,
+                                     progress=False)
+        timing = TimingObserver(report, stream=None if options.quiet else sys.stderr)
+        # A failing observer is detached and the status says what was lost (then not ok).
+        guarded = GuardedObservers([], warnings=lambda: component_warnings(execution.components))
+        observers = guarded.wrap([DeferredObservers(guarded.wrap(standard)), timing,
+                                  ProgressObserver(quiet=options.quiet)])
         with _stop_at_step_boundary(driver.pacer):
-            status = execution.run(observers, on_start=lambda info: lock.acquire())
-    finally:
-        lock.release()
-    return HilResult(status=guarded.status(status), output_dir=out,
-                     report=timing.result or report(), plan=plan)
+            status = execution.run(observers)
+        return HilResult(status=guarded.status(status), output_dir=out,
+                         report=timing.result or report(), plan=plan)
 
 
 def make_driver(options: HilOptions, plan: HilPlan, scenario: Scenario, h: float) -> Any:

@@ -128,3 +128,17 @@ def test_the_summary_is_written_through_a_rename(tmp_path: Path, monkeypatch) ->
                                     wall_time_s=0.1))
     assert json.loads(path.read_text()) == {"ok": True, "previous": True}
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+@pytest.mark.fmu
+def test_cosim_hil_is_refused_a_folder_in_use_too(build_dir: Path, tmp_path: Path,
+                                                  capsys) -> None:
+    out = tmp_path / "hil"
+    with OutputLock(out):
+        rc = main(["hil", str(build_dir / "scenario1.ssp"), "--stop-time", "0.01",
+                   "--no-images", "--quiet", "--output-dir", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1
+    assert err.startswith(f"cosim hil: error: output folder {out} is in use by another run "
+                          f"(pid {os.getpid()} on ")
+    assert not (out / "timeseries.csv").exists() and not (out / "summary.json").exists()
