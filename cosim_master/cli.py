@@ -10,8 +10,10 @@ import argparse
 import json
 import os
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from .errors import ComponentError, ScenarioError
 
@@ -50,6 +52,10 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeseries", choices=("npy", "csv", "none"), default="npy",
                    help="time series format: timeseries.npy (default; numpy/pandas read it), "
                    "timeseries.csv (text, slower), or none")
+    p.add_argument("--step-timeout", type=float, default=60.0, metavar="S",
+                   help="a component call that does not return within S s stops the run, "
+                   "naming it, with the results so far written (default 60; 0: wait for "
+                   "ever)")
     p.add_argument("--no-images", action="store_true", help="skip AFM images and plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
@@ -63,14 +69,31 @@ def _cmd_run(args: argparse.Namespace) -> int:
         step_size=args.step_size, stop_time=args.stop_time, scans=args.scans,
         tau_step=args.tau_step, record_every=args.record_every, record=args.record,
         mode=args.algorithm, kernel=args.kernel, timeseries=args.timeseries,
-        images=not args.no_images, quiet=args.quiet)
+        images=not args.no_images, quiet=args.quiet,
+        step_timeout=args.step_timeout or None, on_hang=_exit_after_hang)
     line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
             f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in {out_dir}")
+    for warning in status.warnings:
+        print(f"cosim run: warning: {warning}", file=sys.stderr)
     if not status.ok:
         print(line, file=sys.stderr)  # a failure is reported even with --quiet
     elif not args.quiet:
         print(line)
     return 0 if status.ok else 1
+
+
+def _exit_after_hang(status: Any) -> None:
+    """A component hangs in a call nothing can interrupt: report, clean up, leave (exit 1)."""
+    import os
+
+    from .temporary import remove_temporary_folders
+
+    print(f"FAILED: {status.reason}; {status.steps} steps, t = {status.t_end:.4g} s",
+          file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    remove_temporary_folders()
+    os._exit(1)
 
 
 def _add_info(sub: argparse._SubParsersAction) -> None:
@@ -103,6 +126,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from fmus.build import build_all
     from fmus.fmu_builder import FmuBuildError
 
+    # A folder that cannot be made is bad input (exit 2, by main); what fails while
+    # building is a failed build (exit 1).
+    args.output_dir.mkdir(parents=True, exist_ok=True)
     try:
         built = build_all(args.output_dir, log=None if args.quiet else print)
     except (FmuBuildError, ValueError, TypeError, OSError) as exc:
@@ -139,18 +165,29 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     add_sweep_command(sub)
 
 
-_SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
-    _add_run, _add_info, _add_build, _add_reproduce, _add_sweep, _add_hil)
+_SUBCOMMANDS: dict[str, Callable[[argparse._SubParsersAction], None]] = {
+    "run": _add_run, "info": _add_info, "build": _add_build, "reproduce": _add_reproduce,
+    "sweep": _add_sweep, "hil": _add_hil}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every sub-command."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser with every sub-command (or ``only`` that one).
+
+    Building ``reproduce`` and ``sweep`` imports the models and Dask (most of a second);
+    ``cosim run`` does not need them, so ``main`` builds just the sub-command asked for.
+    """
     parser = argparse.ArgumentParser(
         prog="cosim", description="Adaptive AFM scan co-simulation: build FMUs and SSP "
-        "scenarios, run them, reproduce the paper.")
+        "scenarios, run them, reproduce the paper.",
+        epilog="Exit status: 0 done; 1 the run (or build, sweep, reproduction) failed or "
+        "lost outputs, summary.json says how; 2 refused before the first step (bad input). "
+        "Errors are one line; --debug adds the traceback.")
+    parser.add_argument("--debug", action="store_true",
+                        help="print the traceback of an error after its one-line message")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in _SUBCOMMANDS:
-        add(sub)
+    for name, add in _SUBCOMMANDS.items():
+        if only is None or name == only:
+            add(sub)
     return parser
 
 
@@ -158,17 +195,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``cosim`` console script."""
     # Tiny matrices everywhere: threaded BLAS only adds contention on small machines.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    args = build_parser().parse_args(argv)
+    given = list(sys.argv[1:] if argv is None else argv)
+    first = next((a for a in given if not a.startswith("-")), None)
+    args = build_parser(first if first in _SUBCOMMANDS else None).parse_args(given)
     func: Command = args.func
     try:
         return func(args)
     except (ScenarioError, ComponentError) as exc:
-        print(f"cosim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return _error(args, str(exc), 2)
     except OSError as exc:  # a missing file, an output folder under a file, no permission
         what = f"{exc.filename}: {exc.strerror}" if exc.filename is not None else str(exc)
-        print(f"cosim {args.command}: error: {what}", file=sys.stderr)
-        return 2
+        return _error(args, what, 2)
+    except KeyboardInterrupt:  # outside a run's own handling (loading, building)
+        return _error(args, "interrupted", 130)
+    except Exception as exc:
+        # Not a refusal we foresaw: still one line, and never a silent success.
+        return _error(args, f"unexpected {type(exc).__name__}: {exc} (cosim --debug "
+                      f"{args.command} ... shows where)", 1)
+
+
+def _error(args: argparse.Namespace, message: str, code: int) -> int:
+    """Print the one-line error (after the traceback with ``--debug``); return ``code``."""
+    if getattr(args, "debug", False):
+        traceback.print_exc()
+    print(f"cosim {args.command}: error: {' '.join(message.split())}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

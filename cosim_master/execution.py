@@ -30,6 +30,8 @@ from __future__ import annotations
 import math
 import signal
 import sys
+import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -102,6 +104,8 @@ class Execution:
         self._active: Any = None  # the compiled loop while it runs
         self._stop_requested = False
         self.stop_reason: str | None = None
+        self._step_timeout: float | None = None
+        self._on_hang: Callable[[ComponentError], None] | None = None
         self._laid_out = self._set_up = self._initialized = self._ended = False
         self._finished = False
 
@@ -136,6 +140,20 @@ class Execution:
     def set_pacer(self, pacer: Callable[[int], None] | None) -> None:
         """``pacer(k)`` returns when step ``k`` may start (real time); None: no pacing."""
         self._pacer = pacer
+
+    def set_step_timeout(self, seconds: float | None,
+                         on_hang: Callable[[ComponentError], None]) -> None:
+        """Watch for a component call that does not return within ``seconds``.
+
+        A hung call cannot be interrupted: from a watchdog thread, ``on_hang`` receives the
+        error naming the component and the call (the rows recorded so far are delivered
+        first, see :meth:`deliver_pending`); it decides what happens to the process (the
+        command line writes the summary and exits). None: no watchdog.
+        """
+        if seconds is not None and not (0 < seconds < math.inf):
+            raise ScenarioError(f"--step-timeout must be a finite time > 0 s, not {seconds}")
+        self._step_timeout = seconds
+        self._on_hang = on_hang
 
     def set_progress(self, ref: SignalRef | None) -> None:
         """The variable reported with failures beside ``t`` (the scan progress ``tau``)."""
@@ -260,6 +278,10 @@ class Execution:
         loop = self._loop(spec)
         state = self.state
         restore = self._catch_signals(loop)
+        watch = None
+        if self._step_timeout is not None and self._on_hang is not None:
+            watch = _HangWatch(self, loop, self._step_timeout, self._on_hang)
+            watch.start()
         try:
             if loop is None:
                 outcome = run_python(spec, state, self._on_block, self._stop_pending, k_until)
@@ -267,10 +289,19 @@ class Execution:
                 self._active = loop
                 outcome = loop.run_until(state, self._on_block, self._stop_pending, k_until)
         finally:
+            if watch is not None:
+                watch.stop()
             self._active = None
             restore()
             self._flush()
         return self._conclude(outcome)
+
+    def deliver_pending(self) -> None:
+        """Hand the rows recorded but not yet delivered to the observers (hang watchdog)."""
+        active = self._active
+        if active is not None:
+            active.sync(self.state)
+        self._flush()
 
     def _stop_pending(self) -> bool:
         return self._stop_requested
@@ -367,6 +398,62 @@ class Execution:
         return loop.catch_signals()
 
 
+class _HangWatch(threading.Thread):
+    """Watches the loop's progress; calls ``on_hang`` once when a call stops returning."""
+
+    def __init__(self, execution: Execution, loop: Any, timeout: float,
+                 on_hang: Callable[[ComponentError], None]) -> None:
+        super().__init__(name="cosim-step-timeout", daemon=True)
+        self.execution, self.loop, self.timeout, self.on_hang = execution, loop, timeout, on_hang
+        self._stopped = threading.Event()
+        self._main = threading.main_thread() if _main_thread() else threading.current_thread()
+
+    def stop(self) -> None:
+        self._stopped.set()
+
+    def _progress(self) -> int:
+        if self.loop is not None:
+            return int(self.loop.run.calls)
+        return self.execution.state.k
+
+    def run(self) -> None:
+        last, since = self._progress(), time.monotonic()
+        poll = min(self.timeout / 4, 0.25)
+        while not self._stopped.wait(poll):
+            now, seen = time.monotonic(), self._progress()
+            if seen != last:
+                last, since = seen, now
+                continue
+            if now - since > self.timeout and not self._stopped.is_set():
+                self.on_hang(self._error())
+                return
+
+    def _error(self) -> ComponentError:
+        name, call = self._culprit()
+        detail = (f"{call} did not return within {self.timeout:g} s (--step-timeout): the "
+                  "component hangs; the run is stopped with everything recorded so far")
+        return ComponentError(name, detail, t=self.execution.t)
+
+    def _culprit(self) -> tuple[str, str]:
+        comps = list(self.execution.components.values())
+        if self.loop is not None:
+            index = int(self.loop.run.in_call) - 1
+            what = ("reading its outputs", "writing its inputs", "fmi2DoStep")
+            if 0 <= index < len(comps):
+                return comps[index].name, what[min(max(int(self.loop.run.in_what), 0), 2)]
+        # The Python loop: the innermost frame of the stuck thread that belongs to one of
+        # the components names it, and its function the call.
+        frame = sys._current_frames().get(self._main.ident)
+        while frame is not None:
+            owner = frame.f_locals.get("self")
+            if any(owner is c for c in comps):
+                calls = {"do_step": "fmi2DoStep", "read_outputs": "reading its outputs",
+                         "write_inputs": "writing its inputs"}
+                return owner.name, calls.get(frame.f_code.co_name, frame.f_code.co_name)
+            frame = frame.f_back
+        return "unknown", "a call"
+
+
 def _signal_reason(signum: Any) -> str:
     try:
         name = signal.Signals(int(signum)).name
@@ -376,6 +463,4 @@ def _signal_reason(signum: Any) -> str:
 
 
 def _main_thread() -> bool:
-    import threading
-
     return threading.current_thread() is threading.main_thread()

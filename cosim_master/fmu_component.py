@@ -8,17 +8,14 @@ the master's bus, so a step costs one C call per direction and no Python lists.
 
 from __future__ import annotations
 
-import atexit
 import ctypes
 import re
-import shutil
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -30,6 +27,8 @@ from fmpy.fmi2 import (
 
 from .component import Ports, VariableInfo, variables_of
 from .errors import ComponentError, ScenarioError
+from .fmu_binary import check_fmu_binary, extract_fmu
+from .temporary import make_temporary_folder
 
 __all__ = ["FmiFunctions", "FmuComponent"]
 
@@ -51,13 +50,12 @@ _free.argtypes = [ctypes.c_void_p]
 _EXTRACTED: dict[tuple[Path, int, int], Path] = {}
 
 
-def _extracted(fmu: Path) -> Path:
+def _extracted(fmu: Path, component: str) -> Path:
     stat = fmu.stat()
     key = (fmu.resolve(), stat.st_size, stat.st_mtime_ns)
     if key not in _EXTRACTED:
-        target = Path(tempfile.mkdtemp(prefix=f"cosim_{fmu.stem}_"))
-        atexit.register(shutil.rmtree, target, True)
-        extract(str(fmu), str(target))
+        target = make_temporary_folder(f"cosim_{fmu.stem}_")
+        extract_fmu(fmu, target, component)  # member paths, sizes and CRCs checked
         _EXTRACTED[key] = target
     return _EXTRACTED[key]
 
@@ -147,6 +145,9 @@ class FmuComponent:
         self.variables: dict[str, VariableInfo] = variables_of(md)
         self.can_handle_variable_step = bool(md.coSimulation.canHandleVariableCommunicationStepSize)
         self.messages: list[str] = []
+        # fmi2Warning is not a failure: the run goes on, the warnings are counted.
+        self.warnings = 0
+        self.first_warning: str | None = None
         self._unzip_dir: Path | None = None
         self._fmu: FMU2Slave | None = None
         self._component: Any = None
@@ -158,7 +159,6 @@ class FmuComponent:
         self._error = False
         self._bus: np.ndarray | None = None
         self.ports: Ports | None = None
-        self.warnings = 0  # calls that returned fmi2Warning (the run goes on)
 
     # -- description -------------------------------------------------------------------
     def output_dependencies(self) -> dict[str, tuple[str, ...] | None]:
@@ -177,8 +177,11 @@ class FmuComponent:
     def setup(self, t0: float, t_stop: float | None) -> None:
         """Extract and instantiate the FMU, and set up the experiment."""
         self._unzip_dir = (self.fmu_path if self.fmu_path.is_dir()
-                           else _extracted(self.fmu_path))
+                           else _extracted(self.fmu_path, self.name))
         md = self.model_description
+        # A damaged binary would kill the process inside dlopen (SIGBUS): refuse it first.
+        check_fmu_binary(self._unzip_dir, md.coSimulation.modelIdentifier, self.name,
+                         self.fmu_path)
         self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(self._unzip_dir),
                               modelIdentifier=md.coSimulation.modelIdentifier,
                               instanceName=self.name)
@@ -323,13 +326,13 @@ class FmuComponent:
             status = self._get_real(self._component, self._real_out_vrs, self._n_real_out,
                                     self._real_out_ptr)
             if status:
-                self._check("fmi2GetReal", status)
+                self._status("fmi2GetReal", status)
             if self._real_out_scatter is not None:
                 self._bus[self._real_out_scatter] = self._real_out_buf
         for getter, port in self._typed_out:
             status = getter(self._component, port.vrs, port.n, port.values)
             if status:
-                self._check(getter.__name__, status)
+                self._status(getter.__name__, status)
             self._bus[port.slots] = port.view
 
     def write_inputs(self) -> None:
@@ -339,18 +342,18 @@ class FmuComponent:
             status = self._set_real(self._component, self._real_in_vrs, self._n_real_in,
                                     self._real_in_ptr)
             if status:
-                self._check("fmi2SetReal", status)
+                self._status("fmi2SetReal", status)
         for setter, port in self._typed_in:
             port.view[:] = self._bus[port.slots]
             status = setter(self._component, port.vrs, port.n, port.values)
             if status:
-                self._check(setter.__name__, status)
+                self._status(setter.__name__, status)
 
     def do_step(self, t: float, h: float) -> None:
         """Advance the FMU from ``t`` to ``t + h``."""
         status = self._do_step(self._component, t, h, 1)
         if status:
-            self._check("fmi2DoStep", status)
+            self._status("fmi2DoStep", status, t)
 
     # -- outside the hot path ----------------------------------------------------------------
     def get_values(self, names: Sequence[str]) -> list[float | int | bool | str]:
@@ -399,12 +402,29 @@ class FmuComponent:
         except Exception as exc:
             raise ComponentError(self.name, f"{what} failed: {exc}", variable=variable) from exc
 
-    def _check(self, what: str, status: int) -> None:
-        """fmi2Warning: counted, the run goes on; anything worse: raised."""
-        if status == 1:
-            self.warnings += 1
-        else:
+    def _status(self, what: str, status: int, t: float | None = None) -> None:
+        """A status other than fmi2OK: count a warning, fail on anything worse."""
+        if status != 1:
             self._fail(what, status)
+        self.warnings += 1
+        if self.first_warning is None:
+            self.first_warning = self._detail(what if t is None else f"{what} at t = {t:.6g} s",
+                                              status)
+
+    def note_warnings(self, count: int, call: str, t: float) -> None:
+        """What a compiled loop counted: ``count`` fmi2Warning statuses, the first of ``call``."""
+        self.warnings = count
+        if self.first_warning is None:
+            self.first_warning = self._detail(
+                f"{call} at t = {t:.6g} s" if call == "fmi2DoStep" else call, 1)
+
+    def warning_report(self) -> str | None:
+        """One line on the fmi2Warning statuses returned so far, or None if there were none."""
+        if not self.warnings:
+            return None
+        return (f"component {self.name!r} returned fmi2Warning {self.warnings} time"
+                f"{'s' if self.warnings > 1 else ''} (the run went on); the first: "
+                f"{self.first_warning}")
 
     def _fail(self, what: str, status: int) -> None:
         self._fatal = self._fatal or status >= 4
@@ -414,6 +434,8 @@ class FmuComponent:
     def _detail(self, what: str, status: int) -> str:
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         text = f"{what} returned {label}"
+        if status == 2:  # fmi2Discard asks for a retry with a smaller step
+            text += " (a fixed-step master without rollback cannot retry the step)"
         if self.messages:
             said = [_PYTHONFMU_PREFIX.sub("", m).strip() for m in self.messages[-3:]]
             text += "; the FMU said: " + " | ".join(said)

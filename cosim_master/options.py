@@ -54,6 +54,12 @@ class RunOptions:
     pacer : callable, optional
         Real-time pacing (hardware in the loop): ``pacer(k)`` returns when step ``k`` may
         start. None: as fast as possible.
+    step_timeout : float, optional
+        A component call that does not return within this many seconds stops the run
+        (``--step-timeout``); None: no watchdog.
+    on_hang : callable, optional
+        Called with the failed status once the observers have finished after such a hang
+        (the command line reports it and exits: the hung call cannot be interrupted).
     """
 
     step_size: float | None = None
@@ -68,9 +74,12 @@ class RunOptions:
     output_dir: Path | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
     pacer: Callable[[int], None] | None = None
+    step_timeout: float | None = None
+    on_hang: Callable[[Any], None] | None = None
 
     def __post_init__(self) -> None:
-        for flag, value in (("--step-size", self.step_size), ("--tau-step", self.tau_step)):
+        for flag, value in (("--step-size", self.step_size), ("--tau-step", self.tau_step),
+                            ("--step-timeout", self.step_timeout)):
             if value is not None and not (_real(value) and 0 < value < math.inf):
                 raise ScenarioError(f"{flag} must be a finite time > 0 s, not {value!r}")
         if self.stop_time is not None and not (_real(self.stop_time) and

@@ -7,13 +7,14 @@ the observers).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from .observers import default_observers
-from .observers.base import Observer, RunStatus
+from .observers.base import GuardedObservers, Observer, RunStatus, component_warnings
 from .options import RunOptions
+from .output_lock import OutputLock
 from .overrides import apply_overrides
 from .scan_run import build_run
 from .ssp_loader import load
@@ -28,10 +29,15 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
                  timeseries: str = "npy", images: bool = True, quiet: bool = False,
                  observers: Sequence[Observer] | None = None,
                  extra: Mapping[str, Any] | None = None,
-                 factories: Mapping[str, Any] | None = None) -> tuple[RunStatus, Path]:
+                 factories: Mapping[str, Any] | None = None,
+                 step_timeout: float | None = None,
+                 on_hang: Callable[[RunStatus], None] | None = None) -> tuple[RunStatus, Path]:
     """Run one scenario and write its results; returns the status and the results folder.
 
     ``observers`` replaces the standard set (time series, images, plot, summary, progress).
+    ``step_timeout``: a component call that does not return within this many seconds ends
+    the run; ``on_hang`` then receives the failed status, once the results are written (a
+    hung call cannot be interrupted: the command line reports it and exits).
     """
     scenario = apply_overrides(load(ssp), overrides)
     out = Path(output_dir) if output_dir is not None else Path("results") / scenario.name
@@ -39,13 +45,22 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
             **(extra or {})}
     options = RunOptions(step_size=step_size, stop_time=stop_time, scans=scans,
                          record_every=record_every, record=tuple(record), tau_step=tau_step,
-                         mode=mode, kernel=kernel, output_dir=out, extra=meta)
+                         mode=mode, kernel=kernel, output_dir=out, extra=meta,
+                         step_timeout=step_timeout, on_hang=on_hang)
     execution = build_run(scenario, options, out, factories=factories)
     if observers is None:
         observers = default_observers(out, timeseries=timeseries, images=images, plot=images,
                                       quiet=quiet)
-    # The folder is made once the run is accepted (also by the checks after initialisation),
-    # so a refused run leaves none; failing to make it refuses the run.
-    status = execution.run(observers, on_start=lambda info: info.output_dir.mkdir(
-        parents=True, exist_ok=True))
-    return status, out
+    # An observer that fails is detached, the others go on, and the status says what was
+    # lost (the run is then not ok); fmi2Warning statuses are counted into it too.
+    guarded = GuardedObservers(observers,
+                               warnings=lambda: component_warnings(execution.components))
+    # The folder is made and locked once the run is accepted (also by the checks after
+    # initialisation), so a refused run leaves none; failing to make it, or another run
+    # holding it, refuses the run.
+    lock = OutputLock(out)
+    try:
+        status = execution.run(guarded.observers, on_start=lambda info: lock.acquire())
+    finally:
+        lock.release()
+    return guarded.status(status), out

@@ -110,6 +110,9 @@ class ScanRun:
         exe = self.execution
         for obs in observers:
             exe.add_observer(obs)
+        if self.options.step_timeout is not None:
+            exe.set_step_timeout(self.options.step_timeout,
+                                 lambda err: self._hung(err, wall0, judge))
         info: RunInfo | None = None
         started = False
         restore = self._catch_interrupts()
@@ -159,6 +162,20 @@ class ScanRun:
         if started:
             exe.notify("finished", status)
         return status
+
+    def _hung(self, err: ComponentError, wall0: float,
+              judge: Callable[[RunStatus], RunStatus] | None) -> None:
+        """From the watchdog thread: the run ends as failed while a call hangs."""
+        exe = self.execution
+        exe.deliver_pending()
+        tau = exe.progress
+        located = err.located(exe.t, None if math.isnan(tau) else tau)
+        status = self._status(False, str(located), wall0, located.as_dict())
+        if judge is not None:
+            status = judge(status)
+        exe.notify("finished", status)
+        if self.options.on_hang is not None:
+            self.options.on_hang(status)
 
     def _where(self, message: str) -> dict[str, Any]:
         exe = self.execution

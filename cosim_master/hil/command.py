@@ -1,8 +1,8 @@
 """The ``cosim hil`` command line: its options, and turning them into :class:`HilOptions`.
 
 This module's one job is the command-line surface of the HIL master. It imports only
-``argparse`` at module level, so that building the ``cosim`` parser stays cheap; the
-runner is imported when the command runs.
+``argparse`` and ``sys`` at module level, so that building the ``cosim`` parser stays
+cheap; the runner is imported when the command runs.
 """
 
 from __future__ import annotations
@@ -97,6 +97,9 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
                    "exchange in C)")
     g.add_argument("--timeseries", choices=("npy", "csv", "none"), default="npy",
                    help="time series format (default timeseries.npy)")
+    g.add_argument("--step-timeout", type=float, default=60.0, metavar="S",
+                   help="a component call that does not return within S s stops the run "
+                   "(default 60; 0: wait for ever)")
     g.add_argument("--no-images", action="store_true", help="skip AFM images and plots")
     g.add_argument("--quiet", action="store_true", help="no progress or timing report")
 
@@ -161,7 +164,14 @@ def options_from_args(args: argparse.Namespace) -> Any:
         images=not args.no_images, quiet=args.quiet, timeout=args.timeout,
         software_timed=args.software_timed, kernel=args.kernel,
         max_late_fraction=args.max_late_fraction, rate_check=args.rate_check,
-        timeseries=args.timeseries)
+        timeseries=args.timeseries, step_timeout=args.step_timeout or None,
+        on_hang=_exit_after_hang)
+
+
+def _exit_after_hang(status: Any) -> None:
+    from cosim_master.cli import _exit_after_hang as leave
+
+    leave(status)
 
 
 def hil_command(args: argparse.Namespace) -> int:
@@ -173,6 +183,8 @@ def hil_command(args: argparse.Namespace) -> int:
     line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
             f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in "
             f"{result.output_dir}")
+    for warning in status.warnings:
+        print(f"cosim hil: warning: {warning}", file=sys.stderr)
     if not status.ok:
         print(line, file=sys.stderr)  # a failure is reported even with --quiet
     elif not args.quiet:

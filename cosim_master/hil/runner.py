@@ -27,9 +27,10 @@ from typing import Any
 
 from cosim_master.errors import ScenarioError
 from cosim_master.observers import default_observers
-from cosim_master.observers.base import RunStatus
+from cosim_master.observers.base import GuardedObservers, RunStatus, component_warnings
 from cosim_master.observers.progress import ProgressObserver
 from cosim_master.options import RunOptions
+from cosim_master.output_lock import OutputLock
 from cosim_master.overrides import apply_overrides
 from cosim_master.scan_run import build_run
 from cosim_master.scenario import Scenario
@@ -91,6 +92,11 @@ class HilOptions:
         Seconds of paced warm-up before the first step that refuse a rate the machine
         cannot hold now (0: none).
     timeseries : {"npy", "csv", "none"}
+    step_timeout : float, optional
+        A component call that does not return within this many seconds ends the run
+        (the virtual DAQ's own watchdog has made its outputs safe by then).
+    on_hang : callable, optional
+        Receives the failed status after such a hang (the command line exits).
     """
 
     daq: str = "sim"
@@ -115,6 +121,8 @@ class HilOptions:
     max_late_fraction: float = 0.001
     rate_check: float = 0.2
     timeseries: str = "npy"
+    step_timeout: float | None = None
+    on_hang: Any = None
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.max_late_fraction <= 1.0):
@@ -180,54 +188,61 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
 
     out = Path(options.output_dir) if options.output_dir is not None else \
         Path("results") / f"{scenario.name}-hil"
-    plant = options.loops.plant
-    record = tuple(dict.fromkeys((*options.record, f"{plant}.lateness")))
-    meta = {"ssp": str(ssp), "overrides": list(options.overrides), "algorithm": "gauss-seidel",
-            "hil": {"daq": options.daq, "channels": cmap.source, "notes": list(plan.notes),
-                    "hardware_closes_z": options.loops.hardware_closes_z}}
-    run_options = RunOptions(step_size=h, stop_time=options.stop_time, scans=options.scans,
-                             record_every=options.record_every, record=record,
-                             block_rows=1024, extra=meta, pacer=driver.pacer,
-                             kernel=options.kernel, output_dir=out)
-    execution = build_run(plan.scenario, run_options, out, factories={plant: make_daq})
+    # Locked before the DAQ is touched: another run in this folder refuses this one.
+    with OutputLock(out):
+        plant = options.loops.plant
+        record = tuple(dict.fromkeys((*options.record, f"{plant}.lateness")))
+        meta = {"ssp": str(ssp), "overrides": list(options.overrides),
+                "algorithm": "gauss-seidel",
+                "hil": {"daq": options.daq, "channels": cmap.source, "notes": list(plan.notes),
+                        "hardware_closes_z": options.loops.hardware_closes_z}}
+        run_options = RunOptions(step_size=h, stop_time=options.stop_time, scans=options.scans,
+                                 record_every=options.record_every, record=record,
+                                 block_rows=1024, extra=meta, pacer=driver.pacer,
+                                 kernel=options.kernel, output_dir=out,
+                                 step_timeout=options.step_timeout, on_hang=options.on_hang)
+        execution = build_run(plan.scenario, run_options, out, factories={plant: make_daq})
 
-    def report() -> dict[str, Any]:
-        timing = dict(driver.pacer.report())
-        timing["deadline_misses"] = driver.deadline_misses
-        timing["deadline_policy"] = policy.describe()
-        timing["max_late_fraction"] = options.max_late_fraction
-        timing["rate_check"] = checked or None
-        daq = dict(driver.report())
-        daq["safe_state"] = made[0].safe_state if made else None
-        daq["zero_outputs"] = list(plan.zero_outputs)
-        daq["hardware_closes_z"] = options.loops.hardware_closes_z
-        daq["notes"] = list(plan.notes)
-        return {"timing": timing, "daq": daq}
+        def report() -> dict[str, Any]:
+            timing = dict(driver.pacer.report())
+            timing["deadline_misses"] = driver.deadline_misses
+            timing["deadline_policy"] = policy.describe()
+            timing["max_late_fraction"] = options.max_late_fraction
+            timing["rate_check"] = checked or None
+            daq = dict(driver.report())
+            daq["safe_state"] = made[0].safe_state if made else None
+            daq["zero_outputs"] = list(plan.zero_outputs)
+            daq["hardware_closes_z"] = options.loops.hardware_closes_z
+            daq["notes"] = list(plan.notes)
+            return {"timing": timing, "daq": daq}
 
-    standard = default_observers(out, timeseries=options.timeseries, images=options.images,
-                                 plot=options.images, progress=False)
-    timing = TimingObserver(report, stream=None if options.quiet else sys.stderr)
-    observers = [DeferredObservers(standard), timing,
-                 ProgressObserver(quiet=options.quiet)]
-    checked: dict[str, Any] = {}
+        standard = default_observers(out, timeseries=options.timeseries,
+                                     images=options.images, plot=options.images,
+                                     progress=False)
+        timing = TimingObserver(report, stream=None if options.quiet else sys.stderr)
+        # A failing observer is detached and the status says what was lost (then not ok).
+        guarded = GuardedObservers([],
+                                   warnings=lambda: component_warnings(execution.components))
+        observers = guarded.wrap([DeferredObservers(guarded.wrap(standard)), timing,
+                                  ProgressObserver(quiet=options.quiet)])
+        checked: dict[str, Any] = {}
 
-    def preflight() -> None:
-        shared = getattr(driver, "native_exchange", lambda: None)()
-        if options.rate_check <= 0 or shared is None:
-            return  # a hardware clock paces itself: its own late reports are the check
-        checked.update(check_rate(
-            driver.pacer.period, options.max_late_fraction, duration=options.rate_check,
-            exchange=shared["exchange"],
-            what=" (--step-size {period:.3g} at --real-time-factor 1)"))
+        def preflight() -> None:
+            shared = getattr(driver, "native_exchange", lambda: None)()
+            if options.rate_check <= 0 or shared is None:
+                return  # a hardware clock paces itself: its own late reports are the check
+            checked.update(check_rate(
+                driver.pacer.period, options.max_late_fraction, duration=options.rate_check,
+                exchange=shared["exchange"],
+                what=" (--step-size {period:.3g} at --real-time-factor 1)"))
 
-    def verdict(status: RunStatus) -> RunStatus:
-        return judge(status, driver.pacer, options.max_late_fraction)
+        def verdict(status: RunStatus) -> RunStatus:
+            return judge(status, driver.pacer, options.max_late_fraction)
 
-    with _stop_at_step_boundary(driver.pacer, execution):
-        status = execution.run(observers, on_start=lambda info: info.output_dir.mkdir(
-            parents=True, exist_ok=True), preflight=preflight, judge=verdict)
-    return HilResult(status=status, output_dir=out, report=timing.result or report(),
-                     plan=plan)
+        with _stop_at_step_boundary(driver.pacer, execution):
+            status = execution.run(observers, preflight=preflight, judge=verdict)
+        return HilResult(status=guarded.status(status), output_dir=out,
+                         report=timing.result or report(), plan=plan)
 
 
 def make_driver(options: HilOptions, plan: HilPlan, scenario: Scenario, h: float) -> Any:

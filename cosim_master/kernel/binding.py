@@ -74,7 +74,7 @@ class CkComponent(Structure):
         ("int_in_vr", _u32p), ("int_in_slot", _i64p),
         ("bool_in_vr", _u32p), ("bool_in_slot", _i64p),
         ("real_buf", _f64p), ("int_buf", _i32p),
-        ("warnings", c_int64),
+        ("warnings", c_int64), ("first_warning_call", c_int32), ("first_warning_t", c_double),
     ]
 
 
@@ -118,7 +118,8 @@ class CkRun(Structure):
         ("callback", CallbackType), ("pacer", POINTER(CkPacer)),
         ("k", c_int64), ("t", c_double), ("progress", c_double), ("row", c_int64),
         ("resume", c_int32), ("last", c_int32), ("k_until", c_int64),
-        ("stop_request", c_int32), ("in_call", c_int32), ("calls", c_int64),
+        ("stop_request", c_int32), ("in_call", c_int32), ("in_what", c_int32),
+        ("calls", c_int64),
         ("event", c_int32), ("reason", c_int32), ("where_component", c_int32),
         ("where_call", c_int32), ("status", c_int32),
         ("bad_slot", c_int64), ("bad_value", c_double),

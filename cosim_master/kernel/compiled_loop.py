@@ -170,6 +170,10 @@ class CompiledLoop:
             raise self._failure()
         raise RuntimeError(f"the kernel returned an unknown event {event}")
 
+    def sync(self, state: LoopState) -> None:
+        """Where the kernel stands now (also while it runs: the hang watchdog)."""
+        self._sync(state)
+
     def _sync(self, state: LoopState) -> None:
         run = self.run
         state.k, state.t, state.progress, state.row = run.k, run.t, run.progress, run.row
@@ -178,8 +182,10 @@ class CompiledLoop:
     def collect(self) -> None:
         """Give back what the kernel counted: warnings, the pacer's clock and statistics."""
         for i, comp in enumerate(self.spec.components):
-            if self.entries[i].kind == b.CK_FMU and hasattr(comp, "warnings"):
-                comp.warnings = int(self.entries[i].warnings)
+            entry = self.entries[i]
+            if entry.kind == b.CK_FMU and entry.warnings and hasattr(comp, "note_warnings"):
+                comp.note_warnings(int(entry.warnings), b.CALLS[entry.first_warning_call],
+                                   entry.first_warning_t)
             elif self.entries[i].kind == b.CK_VDAQ:
                 comp.kernel_collect()
         if self.native_pacer is not None:

@@ -105,6 +105,9 @@ def run_python(spec: LoopSpec, state: LoopState, on_block: Callable[[np.ndarray]
                 last = t + h >= t_stop
                 if last:
                     h = t_stop - t  # the last step ends on the stop time
+            # Kept current for a watchdog thread (--step-timeout) that may have to finish
+            # the run while this thread hangs in a component.
+            state.k, state.t, state.progress, state.row = k, t, progress, row
             for do_step in steps:
                 do_step(t, h)
             k += 1

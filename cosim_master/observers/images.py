@@ -36,6 +36,7 @@ upside down compared with the PNG (y up) while both report the same coordinates.
 
 from __future__ import annotations
 
+import gc
 import math
 import warnings
 from dataclasses import dataclass
@@ -305,6 +306,10 @@ class AfmImageObserver(Observer):
         ax.set_title(f"{title}\n{n_filled} of {values.size} pixels interpolated",
                      fontsize="medium")
         fig.savefig(image.png_path, dpi=self._dpi)
+        # A Figure holds reference cycles: free its canvas now, not at some later garbage
+        # collection, so that memory does not grow with the number of scans imaged.
+        fig.clear()
+        gc.collect()
 
 
 def _fill_empty(means: np.ndarray, empty: np.ndarray, centres: np.ndarray) -> np.ndarray:

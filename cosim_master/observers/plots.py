@@ -162,7 +162,11 @@ class ScanRatePlotObserver(Observer):
         if info.e_z_star is not None:
             bottom.axhline(info.e_z_star, color="black", linestyle="--", linewidth=1.0,
                            label=f"$e_z^*$ = {info.e_z_star:g} nm")
-        for k in range(1, info.scans if info.tau_end_known else 1):
+        # The scan ends that the run reached (not every scan asked for: there may be many).
+        reached = self._tau_max if np.isfinite(self._tau_max) else 0.0
+        last = min(info.scans, int(reached // info.tau_per_scan) + 1) \
+            if info.tau_end_known else 1
+        for k in range(1, last):
             for ax in (top, bottom):
                 ax.axvline(k * info.tau_per_scan, color="grey", linewidth=0.8, linestyle=":")
         top.set_ylabel(rf"scan-rate multiplier ({info.unit('eps')})")

@@ -3,6 +3,10 @@
 Contents
 --------
 - ``scenario``, ``ok``, ``reason``, ``error`` (the master's error dict on failure, else null),
+  ``outputs_lost`` (observers that failed and were detached, see
+  :class:`~cosim_master.observers.base.GuardedObservers`; a run with any is not ok),
+  ``warnings`` (per component that returned fmi2Warning: how often and the first; the run
+  went on),
   ``steps``, ``rows`` (recorded), ``t_end``, ``tau_end`` (reached), ``wall_time_s``.
 - ``scan_complete``: tau reached ``info.tau_end`` in a recorded row, or the master said
   ``"scan complete"``.
@@ -31,7 +35,10 @@ Contents
   Non-finite values are left out of the statistics and counted in ``nonfinite``; a window
   with no value has null statistics.
 - ``scans``: per scan ``k`` (from 1; ``k`` covers ``(k-1) S <= tau < k S``, ``S = tau_end /
-  scans``): ``t_start``, ``t_end``, ``scan_duration_s``, ``complete`` and the statistics.
+  scans``): ``t_start``, ``t_end``, ``scan_duration_s``, ``complete`` and the statistics;
+  one entry per scan the run reached, and the next one (not started) if it ended before
+  all of them. Nothing is kept per scan before a scan is reached, so memory follows the
+  scans run, not the scans asked for.
 
 When ``info.tau_end`` is unknown (NaN: a scenario run to its stop time), ``scan`` is every
 row, ``second_half`` is empty (null statistics), ``steady_state`` has no upper bound, and
@@ -46,14 +53,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .base import Observer, RunInfo, RunStatus
+from .base import Observer, RunInfo, RunStatus, write_atomically
 
 __all__ = ["RunningStats", "SummaryObserver"]
 
@@ -170,28 +176,19 @@ class SummaryObserver(Observer):
                 ("second_half", end / 2.0, end, "tau_end / 2 <= tau <= tau_end"),
                 ("steady_state", start, end, basis + ", tau <= tau_end"),
             ]
-            width = info.tau_per_scan
-            # Scan k is [k S, (k + 1) S); the last one is closed at tau_end.
-            self._scan_windows = [
-                (k * width, (k + 1) * width, k == info.scans - 1) for k in range(info.scans)
-            ]
+            self._n_scans = info.scans
         else:
             self._windows = [
                 ("scan", -math.inf, math.inf, "every row (tau_end unknown)"),
                 ("second_half", math.nan, math.nan, "none (tau_end unknown)"),
                 ("steady_state", start, math.inf, basis),
             ]
-            self._scan_windows = [(-math.inf, math.inf, True)]
+            self._n_scans = 1
         self._stats = {
             c: {w[0]: RunningStats() for w in self._windows} for c in self._columns
         }
-        self._scan_stats = [
-            {c: RunningStats() for c in self._columns} for _ in self._scan_windows
-        ]
-        self._boundaries = (
-            info.tau_per_scan * np.arange(1, info.scans + 1) if info.tau_end_known
-            else np.empty(0)
-        )
+        # Per scan reached, made when its first row arrives.
+        self._scan_stats: dict[int, dict[str, RunningStats]] = {}
         self._crossings: list[float] = []
         self._previous: tuple[float, float] | None = None
         self._rows = 0
@@ -207,14 +204,44 @@ class SummaryObserver(Observer):
             self._t_start = float(block[0, 0])
         self._rows += len(block)
         time, tau = block[:, 0], block[:, 1]
-        if len(self._boundaries):
+        if info.tau_end_known:
             self._find_crossings(time, tau)
         for name, low, high, _ in self._windows:
             self._add(block, _select(tau, low, high, True),
                       [self._stats[c][name] for c in self._columns])
-        for (low, high, closed), stats in zip(self._scan_windows, self._scan_stats,
-                                              strict=True):
-            self._add(block, _select(tau, low, high, closed), [stats[c] for c in self._columns])
+        for k in self._scans_in(tau):
+            low, high, closed = self._scan_window(k)
+            rows = _select(tau, low, high, closed)
+            if rows is None:
+                continue
+            if k not in self._scan_stats:
+                self._scan_stats[k] = {c: RunningStats() for c in self._columns}
+            stats = self._scan_stats[k]
+            self._add(block, rows, [stats[c] for c in self._columns])
+
+    def _scan_window(self, k: int) -> tuple[float, float, bool]:
+        """Scan k is [k S, (k + 1) S); the last one is closed at tau_end."""
+        info = self._info
+        assert info is not None
+        if not info.tau_end_known:
+            return -math.inf, math.inf, True
+        width = info.tau_per_scan
+        return k * width, (k + 1) * width, k == self._n_scans - 1
+
+    def _scans_in(self, tau: np.ndarray) -> range:
+        """The scans a block's tau values can fall in (tau does not fall: a few)."""
+        info = self._info
+        assert info is not None
+        if not info.tau_end_known:
+            return range(1)
+        finite = tau[np.isfinite(tau)]
+        if finite.size == 0:
+            return range(0)
+        width = info.tau_per_scan
+        # One more on each side: tau / width rounds, the windows themselves decide.
+        first = max(int(np.floor(float(finite.min()) / width)) - 1, 0)
+        last = min(int(np.floor(float(finite.max()) / width)) + 1, self._n_scans - 1)
+        return range(first, last + 1) if first <= last else range(0)
 
     def _add(self, block: np.ndarray, rows: np.ndarray | slice | None,
              stats: list[RunningStats]) -> None:
@@ -238,6 +265,8 @@ class SummaryObserver(Observer):
             "ok": status.ok,
             "reason": status.reason,
             "error": status.error,
+            "outputs_lost": list(status.outputs_lost),
+            "warnings": list(status.warnings),
             "scan_complete": complete,
             "scan_duration_s": duration,
             "steps": status.steps,
@@ -274,18 +303,17 @@ class SummaryObserver(Observer):
         }
         self.summary = _jsonable(summary)
         self.path = self._requested_path or Path(info.output_dir) / FILE_NAME
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        partial = self.path.with_name(self.path.name + ".partial")
         # allow_nan=False: _jsonable turned NaN into null, keep the file strict JSON.
-        partial.write_text(json.dumps(self.summary, indent=2, allow_nan=False) + "\n",
-                           encoding="utf-8")
-        os.replace(partial, self.path)
+        write_atomically(self.path, json.dumps(self.summary, indent=2, allow_nan=False)
+                         + "\n")
 
     def _find_crossings(self, time: np.ndarray, tau: np.ndarray) -> None:
         """Record the time at which tau passes each scan end, interpolating between rows."""
-        tolerance = _TAU_TOLERANCE * self._boundaries[-1]
-        while len(self._crossings) < len(self._boundaries):
-            target = self._boundaries[len(self._crossings)]
+        info = self._info
+        assert info is not None
+        tolerance = _TAU_TOLERANCE * info.tau_per_scan * self._n_scans
+        while len(self._crossings) < self._n_scans:
+            target = info.tau_per_scan * (len(self._crossings) + 1)
             hits = np.flatnonzero(tau >= target - tolerance)
             if hits.size == 0:
                 break
@@ -305,7 +333,9 @@ class SummaryObserver(Observer):
 
     def _per_scan(self, status: RunStatus) -> list[dict[str, Any]]:
         scans = []
-        for k, (low, high, _) in enumerate(self._scan_windows):
+        reached = max([*self._scan_stats, len(self._crossings) - 1], default=-1)
+        for k in range(min(reached + 2, self._n_scans)):
+            low, high, _ = self._scan_window(k)
             # Scan k starts when scan k - 1 ends; the first one with the first row.
             started = self._rows > 0 if k == 0 else len(self._crossings) >= k
             t_start = None if not started else (
@@ -326,7 +356,8 @@ class SummaryObserver(Observer):
                 "t_end": t_stop,
                 "scan_duration_s": None if t_stop is None or t_start is None
                 else t_stop - t_start,
-                "statistics": {c: st.as_dict() for c, st in self._scan_stats[k].items()},
+                "statistics": {c: st.as_dict() for c, st in self._scan_stats.get(
+                    k, {c: RunningStats() for c in self._columns}).items()},
             })
         return scans
 

@@ -71,13 +71,13 @@ def test_loading_an_archive_again_reuses_its_unpacking(build_dir: Path, tmp_path
     ssp = tmp_path / "copy.ssp"
     shutil.copy2(build_dir / "scenario1.ssp", ssp)
     made: list[str] = []
-    real = ssp_loader.tempfile.mkdtemp
+    real = ssp_loader.make_temporary_folder
 
-    def mkdtemp(**kw):
-        made.append(kw.get("prefix", ""))
-        return real(**kw)
+    def make_temporary_folder(prefix: str) -> Path:
+        made.append(prefix)
+        return real(prefix)
 
-    monkeypatch.setattr(ssp_loader.tempfile, "mkdtemp", mkdtemp)
+    monkeypatch.setattr(ssp_loader, "make_temporary_folder", make_temporary_folder)
     first, second = load(ssp), load(ssp)
     assert [c.source for c in first.components] == [c.source for c in second.components]
     assert len(made) == 1

@@ -35,7 +35,13 @@ static int fail(ck_run *r, const ck_component *c, int call, int status)
 
 /* fmi2OK goes on, fmi2Warning goes on and is counted, anything worse stops. */
 #define CK_CHECK(c, call, s) \
-    do { if (s) { if ((s) > 1) return fail(r, (c), (call), (s)); (c)->warnings++; } } while (0)
+    do { \
+        if (s) { \
+            if ((s) > 1) return fail(r, (c), (call), (s)); \
+            if (!(c)->warnings) { (c)->first_warning_call = (call); (c)->first_warning_t = r->t; } \
+            (c)->warnings++; \
+        } \
+    } while (0)
 
 int ck_read_outputs(ck_run *r, ck_component *c)
 {
@@ -43,6 +49,7 @@ int ck_read_outputs(ck_run *r, ck_component *c)
     int32_t i;
     int s;
     r->in_call = c->index + 1;
+    r->in_what = CK_READ;
     r->calls++;
     if (c->kind == CK_CALLBACK) {
         s = r->callback(c->index, CK_READ, r->t, 0.0);
@@ -77,6 +84,7 @@ int ck_write_inputs(ck_run *r, ck_component *c)
     int32_t i;
     int s;
     r->in_call = c->index + 1;
+    r->in_what = CK_WRITE;
     r->calls++;
     if (c->kind == CK_CALLBACK) {
         s = r->callback(c->index, CK_WRITE, r->t, 0.0);
@@ -109,6 +117,7 @@ int ck_do_step(ck_run *r, ck_component *c, double t, double h)
 {
     int s;
     r->in_call = c->index + 1;
+    r->in_what = CK_STEP;
     r->calls++;
     if (c->kind == CK_CALLBACK) {
         s = r->callback(c->index, CK_STEP, t, h);

@@ -71,6 +71,8 @@ typedef struct {
     double *real_buf;       /* scratch, as long as the longest Real port */
     int32_t *int_buf;       /* scratch, as long as the longest Integer/Boolean port */
     int64_t warnings;       /* calls that returned fmi2Warning */
+    int32_t first_warning_call;  /* the call and the time of the first one */
+    double first_warning_t;
 } ck_component;
 
 /* Lateness and busy-time histograms of a paced run (the Python TimingStats' arrays). */
@@ -140,6 +142,7 @@ typedef struct {
     int64_t k_until;         /* return CK_EV_UNTIL before exchanging at this k; -1 never */
     volatile int32_t stop_request;  /* nonzero: stop at the next step boundary */
     volatile int32_t in_call;       /* the component being called + 1, 0 between calls */
+    volatile int32_t in_what;       /* CK_READ, CK_WRITE or CK_STEP: what it is asked */
     volatile int64_t calls;          /* FMI calls made (a watchdog sees progress) */
     /* outcome of the last return */
     int32_t event, reason, where_component, where_call, status;
