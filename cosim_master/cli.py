@@ -222,5 +222,27 @@ def _error(args: argparse.Namespace, message: str, code: int) -> int:
     return code
 
 
+# Commands after which the process leaves without the interpreter's finalisation: the
+# results are written and the temporary folders removed by then, and pythonfmu's FMUs can
+# crash the process while it is torn down (after an FMU reported fmi2Fatal the heap may
+# be corrupt: "corrupted double-linked list", exit 134 instead of the run's own code).
+_QUICK_EXIT = ("run", "hil", "info")
+
+
+def entry() -> None:
+    """The ``cosim`` console script: :func:`main`, then the exit status."""
+    argv = sys.argv[1:]
+    code = main(argv)
+    first = next((a for a in argv if not a.startswith("-")), None)
+    if first in _QUICK_EXIT:
+        from .temporary import remove_temporary_folders
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        remove_temporary_folders()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -97,14 +97,15 @@ class ScanRun:
             judge: Callable[[RunStatus], RunStatus] | None = None) -> RunStatus:
         """Set up, initialise and step until the scan ends; always ends the components.
 
-        A component failure while setting up, or any failure while stepping, gives a
-        failed status (never an exception); every observer is finished either way, so
-        what was recorded stays on disk and ``summary.json`` says how the run ended. A
-        refusal before the observers start (a scenario error, such as ``eps_max`` not
-        below ``eps_bar``, ``preflight`` raising, or ``on_start`` raising) is raised and
-        writes nothing. ``preflight`` runs once everything is initialised, just before the
-        first step (the HIL rate check); ``judge`` may turn the final status into a
-        failure before the observers see it (real time not held).
+        Any failure while stepping gives a failed status (never an exception); every
+        observer is finished either way, so what was recorded stays on disk and
+        ``summary.json`` says how the run ended. Anything that fails before the first step
+        (a component that cannot be set up or refuses its parameters, ``eps_max`` not
+        below ``eps_bar``, ``preflight`` or ``on_start`` raising) is a refusal: raised,
+        the components ended, no observer started, nothing written. ``preflight`` runs
+        once everything is initialised, just before the first step (the HIL rate check);
+        ``judge`` may turn the final status into a failure before the observers see it
+        (real time not held).
         """
         wall0 = time.perf_counter()
         exe = self.execution
@@ -117,33 +118,33 @@ class ScanRun:
         started = False
         restore = self._catch_interrupts()
         try:
-            try:
-                if not self._initialized:
-                    self.setup()
-                    self.initialize()
-                scan = self.supervisor.scan_info()
-                self.supervisor.check_rate_limit(scan)
-                self.supervisor.check_length(scan)
-                t_stop = self.supervisor.arm(exe, scan)
-                if preflight is not None:
-                    preflight()
-                info = self.run_info(scan)
-            except ComponentError:
-                info = self.run_info({})  # tell observers what we know, then fail
-                raise
-            finally:
-                if info is not None:
-                    if on_start is not None:
-                        on_start(info)
-                    exe.notify("simulation_initialized", info)
-                    started = True
+            # Before the first step every failure is a refusal (raised, nothing written):
+            # an FMU that cannot be instantiated or refuses its parameters is bad input.
+            if not self._initialized:
+                self.setup()
+                self.initialize()
+            scan = self.supervisor.scan_info()
+            self.supervisor.check_rate_limit(scan)
+            self.supervisor.check_length(scan)
+            t_stop = self.supervisor.arm(exe, scan)
+            if preflight is not None:
+                preflight()
+            info = self.run_info(scan)
+            if on_start is not None:
+                on_start(info)
+            exe.notify("simulation_initialized", info)
+            started = True
             reason = exe.simulate_until(t_stop)
             status = self._status(True, reason, wall0)
         except ComponentError as exc:
+            if not started:
+                raise exc.located(exe.t, None) from exc
             tau = exe.progress
             err = exc.located(exe.t, None if math.isnan(tau) else tau)
             status = self._status(False, str(err), wall0, err.as_dict())
         except KeyboardInterrupt:
+            if not started:
+                raise
             reason = exe.stop_reason or "interrupted"
             message = "interrupted by the user" if reason == "interrupted" else reason
             status = self._status(False, reason, wall0, self._where(message))

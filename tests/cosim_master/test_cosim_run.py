@@ -95,13 +95,18 @@ def test_a_nan_stops_the_run_with_the_component_variable_and_time_named(
     ("z_gain=1e7", "z_controller", "Z loop"),
 ], ids=["xy-gain", "z-gain"])
 def test_an_unstable_loop_is_refused_before_the_first_step(
-        build_dir: Path, tmp_path: Path, override: str, component: str, words: str) -> None:
+        build_dir: Path, tmp_path: Path, capsys, override: str, component: str,
+        words: str) -> None:
+    """The FMU refuses its parameters when initialised: bad input, exit 2, nothing written."""
+    out = tmp_path / "out"
     rc = main(["run", str(build_dir / "scenario1.ssp"), "-p", override, "--quiet",
-               "--no-images", "--output-dir", str(tmp_path)])
-    assert rc == 1
-    _, summary = load_run(tmp_path)
-    assert summary["steps"] == 0 and summary["error"]["component"] == component
-    assert words in summary["reason"]
+               "--no-images", "--output-dir", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1
+    assert err.startswith(f"cosim run: error: component '{component}' at t = 0 s: "
+                          "fmi2ExitInitializationMode returned")
+    assert words in err
+    assert not out.exists()
 
 
 def test_eps_max_above_the_xy_limit_of_the_settings_is_refused(build_dir: Path,
@@ -146,14 +151,18 @@ def test_bad_run_options_are_refused_before_anything_is_written(
     assert not out.exists()
 
 
-def test_quiet_still_reports_a_failure_on_stderr(build_dir: Path, tmp_path: Path,
-                                                capsys) -> None:
-    rc = main(["run", str(build_dir / "scenario1.ssp"), "-p", "xy_gain=1e6", "--quiet",
-               "--no-images", "--output-dir", str(tmp_path)])
+def test_quiet_still_reports_a_failure_on_stderr(tmp_path: Path, capsys) -> None:
+    from tests.fault_fmus import fault_overrides, write_fault_ssp
+
+    args = ["run", str(write_fault_ssp(tmp_path / "fmus")), "--quiet", "--no-images",
+            "--output-dir", str(tmp_path / "out")]
+    for assignment in fault_overrides("error", 20):
+        args += ["-p", assignment]
+    rc = main(args)
     assert rc == 1
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert captured.err.startswith("FAILED: component 'xy_controller'")
+    assert captured.err.startswith("FAILED: component 'faulty'")
 
 
 def test_a_repeated_record_and_scans_0_run(build_dir: Path, tmp_path: Path) -> None:

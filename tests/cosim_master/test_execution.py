@@ -319,7 +319,8 @@ def test_tau_uniform_stepping_refuses_eps_at_or_below_zero(tmp_path: Path,
     assert "needs eps > 0" in status.reason and rec.status is status
 
 
-def test_progress_before_the_first_step_is_at_the_start_time(tmp_path: Path) -> None:
+def test_a_component_failing_to_start_is_a_refusal_at_the_start_time(tmp_path: Path) -> None:
+    """Before the first step a failure is bad input: raised, no observer started, all ended."""
     from dataclasses import replace
 
     from cosim_master.errors import ComponentError
@@ -332,8 +333,12 @@ def test_progress_before_the_first_step_is_at_the_start_time(tmp_path: Path) -> 
                                              out=lambda s, i: {"y": 0.0})]
     sc = replace(system(*comps), experiment=ExperimentSpec(2.5, None, H))
     rec = Recorder()
-    status = ScanRun(sc, {c.name: c for c in comps}, opts(), tmp_path).run([rec])
-    assert not status.ok and status.t_end == 2.5 and status.error["t"] == 2.5
+    with pytest.raises(ComponentError) as caught:
+        ScanRun(sc, {c.name: c for c in comps}, opts(), tmp_path).run([rec])
+    assert caught.value.component == "integrator" and caught.value.t == 2.5
+    assert str(caught.value) == "component 'integrator' at t = 2.5 s: refused"
+    assert rec.info is None and rec.status is None
+    assert all(c.ended for c in comps)
 
 
 def test_the_rate_limit_refuses_a_nan_eps_max(tmp_path: Path) -> None:

@@ -359,7 +359,7 @@ class TestCommandLine:
         out = capsys.readouterr()
         if code == 0:
             pytest.skip("NI-DAQmx and a device are present")
-        assert code == 1
+        assert code == 2  # the DAQ cannot be opened: refused before the first step
         assert "component 'plant'" in out.out + out.err
         assert "NI-DAQmx" in out.out + out.err
 

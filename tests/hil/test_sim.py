@@ -32,7 +32,8 @@ def _shm_files() -> set[str]:
 @pytest.fixture
 def daq():
     before = _shm_files()
-    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource()))
+    # Driven by hand at the test's own pace: no watchdog to take the pauses for a hang.
+    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource(), watchdog=0.0))
     d.open()
     d.start()
     yield d
@@ -99,7 +100,8 @@ def test_the_last_command_does_not_undo_the_safe_state() -> None:
     # safe request is still unprocessed when the request arrives (as at the end of every
     # run: the master writes, then ends).
     for _ in range(5):
-        d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource(), spin=0.0))
+        d = SimDaq(default_channel_map(), H,
+                   SimOptions(plant=ModelPlantSource(), spin=0.0, watchdog=0.0))
         d.open()
         try:
             d.start()
@@ -117,7 +119,7 @@ def test_the_last_command_does_not_undo_the_safe_state() -> None:
 
 
 def test_after_a_start_timeout_safe_state_and_close_still_answer() -> None:
-    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource()))
+    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource(), watchdog=0.0))
     d.open()
     try:
         # Building the plant takes longer than this: the "started" answer comes late.
@@ -212,7 +214,7 @@ def test_the_shared_block_has_no_name_while_the_process_starts(
         return real_popen(*args, **kwargs)
 
     monkeypatch.setattr(subprocess, "Popen", popen)
-    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource()))
+    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource(), watchdog=0.0))
     d.open()
     d.close()
     assert names_during_spawn == [set()]
@@ -224,7 +226,7 @@ def test_a_failed_spawn_leaks_no_descriptor(monkeypatch: pytest.MonkeyPatch) -> 
 
     monkeypatch.setattr(subprocess, "Popen", fail)
     fds = set(os.listdir("/proc/self/fd"))
-    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource()))
+    d = SimDaq(default_channel_map(), H, SimOptions(plant=ModelPlantSource(), watchdog=0.0))
     with pytest.raises(OSError, match="no interpreter"):
         d.open()
     assert set(os.listdir("/proc/self/fd")) <= fds
