@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from .errors import ComponentError, ScenarioError
+from .live.command import add_live_argument, live_view
 
 __all__ = ["main"]
 
@@ -46,17 +47,22 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="exchange order at each communication point (default gauss-seidel)")
     p.add_argument("--no-images", action="store_true", help="skip AFM images and plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_live_argument(p)
     p.set_defaults(func=_cmd_run)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from .runner import run_scenario
 
-    status, out_dir = run_scenario(
-        args.ssp, overrides=args.parameter, output_dir=args.output_dir,
-        step_size=args.step_size, stop_time=args.stop_time, scans=args.scans,
-        tau_step=args.tau_step, record_every=args.record_every, record=args.record,
-        mode=args.algorithm, images=not args.no_images, quiet=args.quiet)
+    with live_view(args.live) as live:
+        status, out_dir = run_scenario(
+            args.ssp, overrides=args.parameter, output_dir=args.output_dir,
+            step_size=args.step_size, stop_time=args.stop_time, scans=args.scans,
+            tau_step=args.tau_step, record_every=args.record_every, record=args.record,
+            mode=args.algorithm, images=not args.no_images, quiet=args.quiet,
+            attach=live.attach if live is not None else None)
+        if live is not None:
+            live.close(out_dir)
     line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
             f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in {out_dir}")
     if not status.ok:

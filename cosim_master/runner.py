@@ -7,11 +7,11 @@ the observers).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .execution import RunOptions, build_execution
+from .execution import Execution, RunOptions, build_execution
 from .observers import default_observers
 from .observers.base import Observer, RunStatus
 from .overrides import apply_overrides
@@ -26,10 +26,14 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
                  record: Sequence[str] = (), mode: str = "gauss-seidel", images: bool = True,
                  quiet: bool = False, observers: Sequence[Observer] | None = None,
                  extra: Mapping[str, Any] | None = None,
-                 factories: Mapping[str, Any] | None = None) -> tuple[RunStatus, Path]:
+                 factories: Mapping[str, Any] | None = None,
+                 attach: Callable[[Execution], Sequence[Observer]] | None = None
+                 ) -> tuple[RunStatus, Path]:
     """Run one scenario and write its results; returns the status and the results folder.
 
     ``observers`` replaces the standard set (CSV, images, plot, summary, progress).
+    ``attach(execution)``, called once the execution is built, returns more observers,
+    notified first (the live view: it may also ``execution.request_stop(reason)``).
     """
     scenario = apply_overrides(load(ssp), overrides)
     out = Path(output_dir) if output_dir is not None else Path("results") / scenario.name
@@ -41,6 +45,8 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
     execution = build_execution(scenario, options, out, factories=factories)
     if observers is None:
         observers = default_observers(out, images=images, plot=images, quiet=quiet)
+    if attach is not None:
+        observers = [*attach(execution), *observers]
     # The folder is made once the run is accepted (also by the checks after initialisation),
     # so a refused run leaves none; failing to make it refuses the run.
     status = execution.run(observers, on_start=lambda info: info.output_dir.mkdir(

@@ -1,8 +1,9 @@
 """The ``cosim hil`` command line: its options, and turning them into :class:`HilOptions`.
 
 This module's one job is the command-line surface of the HIL master. It imports only
-``argparse`` at module level, so that building the ``cosim`` parser stays cheap; the
-runner is imported when the command runs.
+``argparse`` (and the ``--live`` option, standard library only) at module level, so
+that building the ``cosim`` parser stays cheap; the runner is imported when the command
+runs.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 from typing import Any
+
+from cosim_master.live.command import add_live_argument, live_view
 
 __all__ = ["add_hil_arguments", "hil_command", "options_from_args"]
 
@@ -83,6 +86,7 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
                    help="record another output (repeatable); plant.lateness always is")
     g.add_argument("--no-images", action="store_true", help="skip AFM images and plots")
     g.add_argument("--quiet", action="store_true", help="no progress or timing report")
+    add_live_argument(g)
 
 
 def options_from_args(args: argparse.Namespace) -> Any:
@@ -149,7 +153,12 @@ def hil_command(args: argparse.Namespace) -> int:
     """``cosim hil``: run, print how it ended; exit status 0 if it ended normally."""
     from .runner import run_hil
 
-    result = run_hil(args.ssp, options_from_args(args))
+    options = options_from_args(args)
+    with live_view(args.live) as live:
+        result = run_hil(args.ssp, options,
+                         attach=live.attach if live is not None else None)
+        if live is not None:
+            live.close(result.output_dir)
     status = result.status
     if not args.quiet:
         print(f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "

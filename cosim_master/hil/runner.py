@@ -18,16 +18,16 @@ from __future__ import annotations
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from cosim_master.errors import ScenarioError
-from cosim_master.execution import RunOptions, build_execution
+from cosim_master.execution import Execution, RunOptions, build_execution
 from cosim_master.observers import default_observers
-from cosim_master.observers.base import RunStatus
+from cosim_master.observers.base import Observer, RunStatus
 from cosim_master.observers.progress import ProgressObserver
 from cosim_master.overrides import apply_overrides
 from cosim_master.scenario import Scenario
@@ -118,8 +118,12 @@ class HilResult:
     plan: HilPlan
 
 
-def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
+def run_hil(ssp: str | Path, options: HilOptions | None = None, *,
+            attach: Callable[[Execution], Sequence[Observer]] | None = None) -> HilResult:
     """Run ``ssp`` with its plant replaced by a DAQ, in real time.
+
+    ``attach(execution)``, called once the execution is built, returns observers that see
+    the blocks live (not deferred), notified first: the live view.
 
     Returns
     -------
@@ -175,8 +179,8 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
     standard = default_observers(out, images=options.images, plot=options.images,
                                  progress=False)
     timing = TimingObserver(report, stream=None if options.quiet else sys.stderr)
-    observers = [DeferredObservers(standard), timing,
-                 ProgressObserver(quiet=options.quiet)]
+    observers = [*(attach(execution) if attach is not None else ()),
+                 DeferredObservers(standard), timing, ProgressObserver(quiet=options.quiet)]
     with _stop_at_step_boundary(driver.pacer):
         status = execution.run(observers)
     return HilResult(status=status, output_dir=out, report=timing.result or report(),
