@@ -93,6 +93,9 @@ class RingWriter(_Ring):
     def configure(self, width: int) -> int:
         """Lay the ring out for rows of ``width`` columns; returns the capacity in rows."""
         self._view(width)
+        # Touch every page now, before the first step: a first write to a shared page
+        # faults (tens of microseconds per block if left to the loop).
+        self.rows.fill(0.0)
         self.header[WIDTH] = width
         self.header[CAPACITY] = self.capacity
         self.header[WRITTEN] = 0

@@ -115,8 +115,9 @@ class LiveState:
     def ingest(self, rows: np.ndarray, probes: np.ndarray, dropped: int = 0) -> None:
         """Take the rows read since the last call and the latest sampled values."""
         self.probes = np.array(probes[:len(self.probe_names)])
+        if len(rows) or dropped != self.dropped:
+            self.version += 1
         self.dropped = dropped
-        self.version += 1
         if "paced_steps" in self.probe_names:
             wall = self.probes[self.probe_names.index("wall")]
             steps = self.probes[self.probe_names.index("paced_steps")]

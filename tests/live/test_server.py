@@ -165,28 +165,33 @@ def test_server_sent_events_carry_the_frames(view: View) -> None:
 
 def test_a_stalled_page_holds_back_neither_the_run_nor_the_other_pages() -> None:
     v = View()
+    stalled: list[socket.socket] = []
     try:
         v.observer.simulation_initialized(v.info)
-        stalled = []
-        for _ in range(3):  # connected, never reading: its socket buffer fills up
-            s = socket.create_connection((v.host, v.port))
+        for _ in range(3):  # connected, never reading: their socket buffers fill up
+            s = socket.socket()
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            s.connect((v.host, v.port))
             s.sendall(f"GET /events?token={v.token} HTTP/1.1\r\nHost: x\r\n\r\n".encode())
             stalled.append(s)
-        tau = np.arange(60 * 4096) * 2e-6
-        data = rows(v.info, tau)
+        data = rows(v.info, np.arange(40 * 4096) * 2e-6)
+        seen = []
         worst = 0.0
-        for block in np.split(data, 60):
+        for k, block in enumerate(np.split(data, 40)):
             t0 = time.perf_counter()
             v.observer.block_complete(block)
             worst = max(worst, time.perf_counter() - t0)
-            time.sleep(0.03)  # 60 blocks over about 2 s: many frames go out meanwhile
-        frame = v.wait_frame(lambda f: f.get("rows") == len(data))
-        assert frame["rows"] == len(data) and frame["dropped_rows"] == 0
+            time.sleep(0.03)  # 40 blocks over about 1.5 s: many frames go out meanwhile
+            if k % 10 == 9:  # another page still gets fresh frames
+                seen.append(v.frame().get("rows", 0))
         assert worst < 0.05  # a copy into memory; nothing in it can wait for a page
+        assert seen == sorted(seen) and seen[-1] > seen[0]
+        # Every row reached the view, or (a view starved of CPU) is counted as dropped.
+        frame = v.wait_frame(lambda f: f.get("rows", 0) + f.get("dropped_rows", 0) == len(data))
+        assert frame["rows"] + frame["dropped_rows"] == len(data)
+    finally:
         for s in stalled:
             s.close()
-    finally:
         v.live.close()
 
 

@@ -1,0 +1,163 @@
+"""Benchmark: what the live view costs a run's stepping, in one process.
+
+The same scenario (Scenario Two, the native FMUs where built) is stepped alternately
+without any observer and with the live view's observer alone, a page connected (a
+process reading the server-sent events, as a browser does), ``--repeats`` times each; set-up
+(loading FMUs, starting the view's server) is timed apart. Printed:
+
+- stepping time per step without and with the live view, and their ratio (medians);
+- the live view's own cost inside the run, timed call by call: microseconds per block of
+  recorded rows and that as a fraction of the block's stepping time, now and for the
+  compiled kernel the master is getting (about 1 us per step, blocks of 4096 rows;
+  HIL: 1024 rows at 100 us per step);
+- the CPU time the view's server process used, per second of the run (the other core).
+
+    python benchmarks/bench_live_view.py                       # 10 s of physical time
+    python benchmarks/bench_live_view.py --stop-time 30 --repeats 5
+    python benchmarks/bench_live_view.py --ssp build/scenario1_native.ssp
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+KERNEL_US_PER_STEP = 1.0
+KERNEL_BLOCK_ROWS = 4096
+HIL_US_PER_STEP = 100.0
+HIL_BLOCK_ROWS = 1024
+
+_PAGE = """
+import sys, urllib.request
+with urllib.request.urlopen(sys.argv[1], timeout=60) as events:
+    for line in events:
+        pass
+"""
+
+
+class _Timed:
+    """Delegates to an observer and times each ``block_complete`` call."""
+
+    def __init__(self, observer: Any) -> None:
+        self.observer = observer
+        self.block_s: list[float] = []
+        self.block_rows: list[int] = []
+
+    def simulation_initialized(self, info: Any) -> None:
+        self.observer.simulation_initialized(info)
+
+    def block_complete(self, block: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        self.observer.block_complete(block)
+        self.block_s.append(time.perf_counter() - t0)
+        self.block_rows.append(len(block))
+
+    def finished(self, status: Any) -> None:
+        self.observer.finished(status)
+
+
+def _step(ssp: Path, stop_time: float, live: bool) -> dict[str, Any]:
+    from cosim_master.execution import RunOptions, build_execution
+    from cosim_master.live.session import LiveView
+    from cosim_master.ssp_loader import load
+
+    with tempfile.TemporaryDirectory() as out:
+        wall0 = time.perf_counter()
+        execution = build_execution(load(ssp), RunOptions(stop_time=stop_time), Path(out))
+        execution.setup()
+        execution.initialize()
+        observers: list[Any] = []
+        view = page = timed = None
+        if live:
+            view = LiveView(None)
+            timed = _Timed(view.attach(execution)[0])
+            observers = [timed]
+            page = subprocess.Popen([sys.executable, "-c", _PAGE, view.url.replace(
+                "/?", "/events?")], stdout=subprocess.DEVNULL)
+            time.sleep(1.0)  # the server process imports and the page connects
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        wall1 = time.perf_counter()
+        status = execution.run(observers)
+        wall2 = time.perf_counter()
+        result: dict[str, Any] = {"steps": status.steps, "setup_s": wall1 - wall0,
+                                  "step_s": wall2 - wall1}
+        if view is not None:
+            view.close(out)
+            page.wait(10)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            # Children's CPU includes the page process; both are what a viewer costs.
+            result["server_cpu_s"] = (after.ru_utime + after.ru_stime
+                                      - before.ru_utime - before.ru_stime)
+            result["block_s"] = timed.block_s
+            result["block_rows"] = timed.block_rows
+    if not status.ok:
+        raise SystemExit(f"run failed: {status.reason}")
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ssp", type=Path, default=None,
+                        help="default build/scenario2_native.ssp (scenario2.ssp without it)")
+    parser.add_argument("--stop-time", type=float, default=10.0,
+                        help="physical seconds per run (default 10: 100 000 steps)")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    ssp = args.ssp
+    if ssp is None:
+        native = Path("build/scenario2_native.ssp")
+        ssp = native if native.exists() else Path("build/scenario2.ssp")
+    if not ssp.exists():
+        raise SystemExit(f"{ssp}: not found (run cosim build first)")
+    print(f"{ssp}, {args.stop_time:g} s of physical time per run, {args.repeats} x "
+          "(without, with the live view)", flush=True)
+    runs: dict[bool, list[dict[str, Any]]] = {False: [], True: []}
+    for _ in range(args.repeats):
+        for live in (False, True):
+            r = _step(ssp, args.stop_time, live)
+            runs[live].append(r)
+            print(f"  {'with   ' if live else 'without'}: {r['steps']} steps, stepping "
+                  f"{r['step_s']:.2f} s ({1e6 * r['step_s'] / r['steps']:.2f} us/step)",
+                  flush=True)
+    per_step = {live: statistics.median(r["step_s"] / r["steps"] for r in rs)
+                for live, rs in runs.items()}
+    print(f"stepping: {1e6 * per_step[False]:.2f} us/step without, "
+          f"{1e6 * per_step[True]:.2f} us/step with the live view: ratio "
+          f"{per_step[True] / per_step[False]:.3f} (medians of {args.repeats})")
+    blocks = np.concatenate([r["block_s"] for r in runs[True]])
+    rows = np.concatenate([r["block_rows"] for r in runs[True]])
+    full = rows == rows.max()
+    cost = float(np.median(blocks[full]))
+    block_rows = int(rows.max())
+    stepping = block_rows * per_step[False]
+    print(f"the live view inside the run: {1e6 * cost:.1f} us per block of {block_rows} rows "
+          f"(median; p99 {1e6 * float(np.percentile(blocks[full], 99)):.1f} us, max "
+          f"{1e6 * float(blocks.max()):.1f} us), {100 * cost / stepping:.2f} % of the block's "
+          "stepping time")
+    kernel = KERNEL_BLOCK_ROWS * KERNEL_US_PER_STEP * 1e-6
+    scaled = cost * KERNEL_BLOCK_ROWS / block_rows
+    print(f"  with the compiled kernel ({KERNEL_US_PER_STEP:g} us/step, blocks of "
+          f"{KERNEL_BLOCK_ROWS}): {100 * scaled / kernel:.2f} % of stepping")
+    hil_cost = cost * HIL_BLOCK_ROWS / block_rows
+    print(f"  in HIL ({HIL_US_PER_STEP:g} us/step, blocks of {HIL_BLOCK_ROWS}): "
+          f"{100 * hil_cost / (HIL_BLOCK_ROWS * HIL_US_PER_STEP * 1e-6):.3f} % of the "
+          "step period")
+    cpu = statistics.median(r["server_cpu_s"] / r["step_s"] for r in runs[True])
+    print(f"the view's server process and the page's reader: {cpu:.3f} s of CPU per second "
+          "of run (on the other core)")
+
+
+if __name__ == "__main__":
+    main()
