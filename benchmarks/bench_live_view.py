@@ -5,11 +5,16 @@ without any observer and with the live view's observer alone, a page connected (
 process reading the server-sent events, as a browser does), ``--repeats`` times each; set-up
 (loading FMUs, starting the view's server) is timed apart. Printed:
 
-- stepping time per step without and with the live view, and their ratio (medians);
+- stepping time per step without and with the live view, and their ratio: wall time
+  (median and best of the runs) and the CPU time of this process (median), which on a
+  shared machine leaves out the time the run waited for a core (the live view's server
+  is another process: its CPU is reported apart);
 - the live view's own cost inside the run, timed call by call: microseconds per block of
   recorded rows and that as a fraction of the block's stepping time, now and for the
   compiled kernel the master is getting (about 1 us per step, blocks of 4096 rows;
-  HIL: 1024 rows at 100 us per step);
+  HIL: 1024 rows at 100 us per step); and the same call on a block still in the cache,
+  as the kernel will hand it over (it writes the block's rows within 4 ms; today's loop
+  takes a hundred times longer, and the block has left the cache when it is copied);
 - the CPU time the view's server process used, per second of the run (the other core).
 
     python benchmarks/bench_live_view.py                       # 10 s of physical time
@@ -63,6 +68,7 @@ class _Timed:
         self.observer.block_complete(block)
         self.block_s.append(time.perf_counter() - t0)
         self.block_rows.append(len(block))
+        self.width = block.shape[1]
 
     def finished(self, status: Any) -> None:
         self.observer.finished(status)
@@ -88,11 +94,13 @@ def _step(ssp: Path, stop_time: float, live: bool) -> dict[str, Any]:
                 "/?", "/events?")], stdout=subprocess.DEVNULL)
             time.sleep(1.0)  # the server process imports and the page connects
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu1 = time.process_time()
         wall1 = time.perf_counter()
         status = execution.run(observers)
         wall2 = time.perf_counter()
+        cpu2 = time.process_time()
         result: dict[str, Any] = {"steps": status.steps, "setup_s": wall1 - wall0,
-                                  "step_s": wall2 - wall1}
+                                  "step_s": wall2 - wall1, "cpu_s": cpu2 - cpu1}
         if view is not None:
             view.close(out)
             page.wait(10)
@@ -102,9 +110,33 @@ def _step(ssp: Path, stop_time: float, live: bool) -> dict[str, Any]:
                                       - before.ru_utime - before.ru_stime)
             result["block_s"] = timed.block_s
             result["block_rows"] = timed.block_rows
+            result["width"] = timed.width
     if not status.ok:
         raise SystemExit(f"run failed: {status.reason}")
     return result
+
+
+def _hot_block_cost(width: int, rows: int = KERNEL_BLOCK_ROWS, calls: int = 2000) -> float:
+    """Median seconds of the live view's ``block_complete`` on a block in the cache."""
+    from cosim_master.live.observer import LiveObserver
+    from cosim_master.live.probes import Probe
+    from cosim_master.live.ring import RingWriter, create_ring_file
+
+    fd = create_ring_file()
+    ring = RingWriter(fd)
+    ring.configure(width)
+    observer = LiveObserver(ring, None, Probe(("wall",), lambda out: out.__setitem__(
+        0, time.monotonic())))
+    block = np.random.default_rng(0).standard_normal((rows, width))
+    times = []
+    for _ in range(calls):
+        block[:, 0] += 1.0  # as the kernel does: the rows were just written
+        t0 = time.perf_counter()
+        observer.block_complete(block)
+        times.append(time.perf_counter() - t0)
+    ring.close()
+    os.close(fd)
+    return float(np.median(times[calls // 10:]))
 
 
 def main() -> None:
@@ -129,13 +161,19 @@ def main() -> None:
             r = _step(ssp, args.stop_time, live)
             runs[live].append(r)
             print(f"  {'with   ' if live else 'without'}: {r['steps']} steps, stepping "
-                  f"{r['step_s']:.2f} s ({1e6 * r['step_s'] / r['steps']:.2f} us/step)",
-                  flush=True)
-    per_step = {live: statistics.median(r["step_s"] / r["steps"] for r in rs)
-                for live, rs in runs.items()}
-    print(f"stepping: {1e6 * per_step[False]:.2f} us/step without, "
-          f"{1e6 * per_step[True]:.2f} us/step with the live view: ratio "
-          f"{per_step[True] / per_step[False]:.3f} (medians of {args.repeats})")
+                  f"{r['step_s']:.2f} s wall ({1e6 * r['step_s'] / r['steps']:.2f} us/step), "
+                  f"{r['cpu_s']:.2f} s CPU", flush=True)
+
+    def us(key: str, how: Any) -> dict[bool, float]:
+        return {live: 1e6 * how(r[key] / r["steps"] for r in rs) for live, rs in runs.items()}
+
+    for label, key, how in (("wall, median", "step_s", statistics.median),
+                            ("wall, best", "step_s", min),
+                            ("CPU of this process, median", "cpu_s", statistics.median)):
+        v = us(key, how)
+        print(f"stepping ({label} of {args.repeats}): {v[False]:.2f} us/step without, "
+              f"{v[True]:.2f} with the live view: ratio {v[True] / v[False]:.3f}")
+    per_step = {live: value * 1e-6 for live, value in us("step_s", min).items()}
     blocks = np.concatenate([r["block_s"] for r in runs[True]])
     rows = np.concatenate([r["block_rows"] for r in runs[True]])
     full = rows == rows.max()
@@ -150,6 +188,9 @@ def main() -> None:
     scaled = cost * KERNEL_BLOCK_ROWS / block_rows
     print(f"  with the compiled kernel ({KERNEL_US_PER_STEP:g} us/step, blocks of "
           f"{KERNEL_BLOCK_ROWS}): {100 * scaled / kernel:.2f} % of stepping")
+    hot = _hot_block_cost(runs[True][0]["width"])
+    print(f"  a block still in the cache: {1e6 * hot:.1f} us per {KERNEL_BLOCK_ROWS} rows, "
+          f"{100 * hot / kernel:.2f} % of the kernel's stepping")
     hil_cost = cost * HIL_BLOCK_ROWS / block_rows
     print(f"  in HIL ({HIL_US_PER_STEP:g} us/step, blocks of {HIL_BLOCK_ROWS}): "
           f"{100 * hil_cost / (HIL_BLOCK_ROWS * HIL_US_PER_STEP * 1e-6):.3f} % of the "

@@ -121,6 +121,7 @@ class LiveView:
         self._channel.send({"type": "hello", "token": self.token, "frame_rate": frame_rate})
         self._listener: threading.Thread | None = None
         self._closed = False
+        self._reported = False  # the server's early end was told already
 
     # -- the runners' hook ---------------------------------------------------------------
     def attach(self, execution: Any) -> list[Observer]:
@@ -144,11 +145,16 @@ class LiveView:
             while True:
                 data = os.read(self._stop_fd, 64)  # blocks without the interpreter lock
                 if not data:
-                    return  # the server ended: nothing can ask any more
+                    break  # the server ended: nothing can ask any more
                 if b"s" in data:
                     execution.request_stop(STOP_REASON)
         except OSError:
             return
+        if not self._closed:
+            code = self._process.wait()
+            self._reported = True
+            print(f"cosim: the live view's server ended (exit code {code}); the run goes on "
+                  "without it", file=self._stream or sys.stderr)
 
     # -- the end -------------------------------------------------------------------------
     def close(self, results: Path | str | None = None, *, timeout: float = 5.0) -> int | None:
@@ -168,11 +174,11 @@ class LiveView:
             self._process.kill()
             self._process.wait(timeout)
             code = None
-        if code not in (0, None):
-            print(f"cosim: the live view's server ended with exit code {code}",
-                  file=self._stream or sys.stderr)
         if self._listener is not None:
             self._listener.join(timeout)
+        if code not in (0, None) and not self._reported:
+            print(f"cosim: the live view's server ended with exit code {code}",
+                  file=self._stream or sys.stderr)
         os.close(self._stop_fd)
         self._ring.close()
         os.close(self._ring_fd)

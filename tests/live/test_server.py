@@ -246,3 +246,5 @@ def test_a_dead_server_costs_the_run_nothing(capsys: pytest.CaptureFixture[str])
     v.live.close()
     err = capsys.readouterr().err
     assert err.count("the live view stopped taking messages") == 1
+    assert err.count("the live view's server ended (exit code -9); the run goes on") == 1
+    assert "exit code" not in err.split("the run goes on without it")[-1]
