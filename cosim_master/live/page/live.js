@@ -74,6 +74,8 @@ function drawImages(images) {
   }
   note.hidden = true;
   const [forward, backward] = images.scans;
+  // Forward and backward of a channel on one row when there are both.
+  document.querySelector(".plots").classList.toggle("paired", Boolean(backward));
   for (const channel of ["topography", "deflection"]) {
     if (forward) drawImage(`${channel}-forward`, forward, channel, images.extent, images.pixels);
     if (backward) drawImage(`${channel}-backward`, backward, channel, images.extent, images.pixels);
@@ -83,7 +85,7 @@ function drawImages(images) {
 
 function drawProfile(profile) {
   const layout = baseLayout("Last line", profile ? profile.x_label : "", "height (nm)");
-  layout.yaxis2 = { title: { text: "e_z (nm)" }, overlaying: "y", side: "right" };
+  layout.yaxis2 = { title: { text: "e_z (nm)" }, overlaying: "y", side: "right", zeroline: false };
   layout.margin.r = 60;
   const data = [];
   if (profile) {
