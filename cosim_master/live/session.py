@@ -119,7 +119,7 @@ class LiveView:
         self._channel = ControlChannel(control_write, stream)
         # The token goes through the pipe: a command line is readable by every local user.
         self._channel.send({"type": "hello", "token": self.token, "frame_rate": frame_rate})
-        self._listener: threading.Thread | None = None
+        self._stop_thread: threading.Thread | None = None
         self._closed = False
         self._reported = False  # the server's early end was told already
 
@@ -133,11 +133,11 @@ class LiveView:
             The run (its ``request_stop(reason)`` ends it at the next step boundary; its
             pacer and DAQ, in HIL, are what the timing panel samples).
         """
-        if self._listener is not None:
+        if self._stop_thread is not None:
             raise RuntimeError("a live view serves one run")
-        self._listener = threading.Thread(target=self._wait_for_stop, args=(execution,),
+        self._stop_thread = threading.Thread(target=self._wait_for_stop, args=(execution,),
                                           name="cosim-live-stop", daemon=True)
-        self._listener.start()
+        self._stop_thread.start()
         return [LiveObserver(self._ring, self._channel, make_probe(execution))]
 
     def _wait_for_stop(self, execution: Any) -> None:
@@ -174,8 +174,8 @@ class LiveView:
             self._process.kill()
             self._process.wait(timeout)
             code = None
-        if self._listener is not None:
-            self._listener.join(timeout)
+        if self._stop_thread is not None:
+            self._stop_thread.join(timeout)
         if code not in (0, None) and not self._reported:
             print(f"cosim: the live view's server ended with exit code {code}",
                   file=self._stream or sys.stderr)
