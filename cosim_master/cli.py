@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ComponentError, ScenarioError
+from .live.command import add_live_argument, live_view
 
 __all__ = ["main"]
 
@@ -58,19 +59,24 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    "ever)")
     p.add_argument("--no-images", action="store_true", help="skip AFM images and plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_live_argument(p)
     p.set_defaults(func=_cmd_run)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from .runner import run_scenario
 
-    status, out_dir = run_scenario(
-        args.ssp, overrides=args.parameter, output_dir=args.output_dir,
-        step_size=args.step_size, stop_time=args.stop_time, scans=args.scans,
-        tau_step=args.tau_step, record_every=args.record_every, record=args.record,
-        mode=args.algorithm, kernel=args.kernel, timeseries=args.timeseries,
-        images=not args.no_images, quiet=args.quiet,
-        step_timeout=args.step_timeout or None, on_hang=_exit_after_hang)
+    with live_view(args.live) as live:
+        status, out_dir = run_scenario(
+            args.ssp, overrides=args.parameter, output_dir=args.output_dir,
+            step_size=args.step_size, stop_time=args.stop_time, scans=args.scans,
+            tau_step=args.tau_step, record_every=args.record_every, record=args.record,
+            mode=args.algorithm, kernel=args.kernel, timeseries=args.timeseries,
+            images=not args.no_images, quiet=args.quiet,
+            step_timeout=args.step_timeout or None, on_hang=_exit_after_hang,
+            attach=live.attach if live is not None else None)
+        if live is not None:
+            live.close(out_dir)
     line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
             f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in {out_dir}")
     for warning in status.warnings:

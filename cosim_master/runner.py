@@ -16,7 +16,7 @@ from .observers.base import GuardedObservers, Observer, RunStatus, component_war
 from .options import RunOptions
 from .output_lock import OutputLock
 from .overrides import apply_overrides
-from .scan_run import build_run
+from .scan_run import ScanRun, build_run
 from .ssp_loader import load
 
 __all__ = ["run_scenario"]
@@ -31,13 +31,17 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
                  extra: Mapping[str, Any] | None = None,
                  factories: Mapping[str, Any] | None = None,
                  step_timeout: float | None = None,
-                 on_hang: Callable[[RunStatus], None] | None = None) -> tuple[RunStatus, Path]:
+                 on_hang: Callable[[RunStatus], None] | None = None,
+                 attach: Callable[[ScanRun], Sequence[Observer]] | None = None
+                 ) -> tuple[RunStatus, Path]:
     """Run one scenario and write its results; returns the status and the results folder.
 
     ``observers`` replaces the standard set (time series, images, plot, summary, progress).
     ``step_timeout``: a component call that does not return within this many seconds ends
     the run; ``on_hang`` then receives the failed status, once the results are written (a
     hung call cannot be interrupted: the command line reports it and exits).
+    ``attach(run)``, called once the run is built, returns more observers, notified first
+    (the live view: it may also ``run.request_stop(reason)``).
     """
     scenario = apply_overrides(load(ssp), overrides)
     out = Path(output_dir) if output_dir is not None else Path("results") / scenario.name
@@ -51,6 +55,8 @@ def run_scenario(ssp: Path, *, overrides: Sequence[str] = (), output_dir: Path |
     if observers is None:
         observers = default_observers(out, timeseries=timeseries, images=images, plot=images,
                                       quiet=quiet)
+    if attach is not None:
+        observers = [*attach(execution), *observers]
     # An observer that fails is detached, the others go on, and the status says what was
     # lost (the run is then not ok); fmi2Warning statuses are counted into it too.
     guarded = GuardedObservers(observers,

@@ -153,8 +153,12 @@ def exchange_round_trip(mode: str, n: int = 20000, gap: float = 5e-5) -> dict[st
 
 
 def rate_sweep(ssp: Path, rates: list[float], seconds: float = 10.0,
-               hardware_closes_z: bool = True) -> list[dict[str, Any]]:
-    """``cosim hil`` runs with the virtual DAQ, one per step rate (set by real-time factor)."""
+               hardware_closes_z: bool = True, kernel: str = "compiled") -> list[dict[str, Any]]:
+    """``cosim hil`` runs with the virtual DAQ, one per step rate (set by real-time factor).
+
+    Each run reports what it held: no rate check refuses it first and no verdict fails it
+    (``held`` says whether its late steps stayed under 0.1 %, the default verdict).
+    """
     from .loops import HilLoops
     from .runner import HilOptions, run_hil
     from .sim import SimOptions
@@ -166,9 +170,14 @@ def rate_sweep(ssp: Path, rates: list[float], seconds: float = 10.0,
             result = run_hil(ssp, HilOptions(
                 sim=SimOptions(real_time_factor=factor),
                 loops=HilLoops(hardware_closes_z=hardware_closes_z),
-                stop_time=seconds * factor, output_dir=Path(out), images=False, quiet=True))
+                stop_time=seconds * factor, output_dir=Path(out), images=False, quiet=True,
+                timeseries="none", rate_check=0.0, max_late_fraction=1.0, kernel=kernel))
         t = result.report["timing"]
+        if not result.status.ok:
+            rows.append({"rate_hz": rate, "failed": result.status.reason})
+            continue
         rows.append({"rate_hz": rate, "achieved_hz": t["achieved_rate_hz"],
+                     "held": t["late_steps"] <= 0.001 * t["paced_steps"],
                      "miss_fraction": t["deadline_misses"] / max(t["paced_steps"], 1),
                      "late_fraction": t["late_steps"] / max(t["paced_steps"], 1),
                      "skipped_periods": t["skipped_periods"],
@@ -181,14 +190,61 @@ def rate_sweep(ssp: Path, rates: list[float], seconds: float = 10.0,
     return rows
 
 
+def python_callback_cost(ssp: Path, seconds: float = 2.0) -> dict[str, float]:
+    """What a component called back into Python per step costs the compiled kernel.
+
+    The NI backend is such a component (the nidaqmx library is Python); the virtual DAQ is
+    native. Measured on ``ssp`` unpaced: the plant FMU once called by the kernel directly,
+    once through a Python proxy (read, write and step each a callback), microseconds per
+    step of each and their difference.
+    """
+    from cosim_master.options import RunOptions
+    from cosim_master.scan_run import build_run
+    from cosim_master.ssp_loader import load
+
+    class Proxy:
+        fmi_functions = None  # not an FMU to the kernel: called back per step
+
+        def __init__(self, inner: Any) -> None:
+            self.inner = inner
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.inner, name)
+
+        def read_outputs(self) -> None:
+            self.inner.read_outputs()
+
+        def write_inputs(self) -> None:
+            self.inner.write_inputs()
+
+        def do_step(self, t: float, h: float) -> None:
+            self.inner.do_step(t, h)
+
+    out: dict[str, float] = {}
+    for label, wrap in (("native_us", False), ("python_us", True)):
+        with tempfile.TemporaryDirectory() as folder:
+            run = build_run(load(ssp), RunOptions(stop_time=seconds), Path(folder))
+            if wrap:
+                comps = run.execution.components
+                comps["plant"] = Proxy(comps["plant"])
+            run.setup()
+            run.initialize()
+            t0 = time.perf_counter()
+            status = run.run([])
+            out[label] = 1e6 * (time.perf_counter() - t0) / max(status.steps, 1)
+    out["per_step_us"] = out["python_us"] - out["native_us"]
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the measurements."""
     p = argparse.ArgumentParser(prog="python -m cosim_master.hil.bench",
                                 description=__doc__.splitlines()[0])
     p.add_argument("--ssp", type=Path, default=None, help="also sweep step rates on it")
-    p.add_argument("--rates", default="10000,5000,2500,1000",
+    p.add_argument("--rates", default="10000,20000,40000,80000",
                    help="step rates in Hz, comma-separated")
     p.add_argument("--seconds", type=float, default=10.0, help="wall time per rate")
+    p.add_argument("--kernel", choices=("compiled", "python"), default="compiled")
     args = p.parse_args(argv)
     stalls = machine_stalls(2.0)
     print(f"machine: {os.cpu_count()} CPUs; a spinning loop lost "
@@ -200,14 +256,28 @@ def main(argv: list[str] | None = None) -> int:
               f"max {r['max_us']:9.1f} us")
     if args.ssp is not None:
         rates = [float(r) for r in args.rates.split(",")]
+        print(f"HIL of {args.ssp}, the {args.kernel} loop, {args.seconds:g} s per rate, the "
+              "AFM closing Z; held: under 0.1 % of the steps late")
         print(f"{'rate Hz':>9}{'achieved':>10}{'late':>8}{'missed':>9}{'skipped':>9}"
-              f"{'late p50':>11}{'late p99':>11}{'busy p50':>10}{'busy p99':>10}")
-        for row in rate_sweep(args.ssp, rates, args.seconds):
+              f"{'late p50':>11}{'late p99':>11}{'busy p50':>10}{'busy p99':>10}{'held':>6}")
+        highest = None
+        for row in rate_sweep(args.ssp, rates, args.seconds, kernel=args.kernel):
+            if "failed" in row:
+                print(f"{row['rate_hz']:>9.0f}  failed: {row['failed']}")
+                continue
+            if row["held"]:
+                highest = max(highest or 0.0, row["rate_hz"])
             print(f"{row['rate_hz']:>9.0f}{row['achieved_hz']:>10.0f}"
                   f"{100 * row['late_fraction']:>7.2f}%{100 * row['miss_fraction']:>8.2f}%"
                   f"{row['skipped_periods']:>9d}{row['lateness_p50_us']:>9.1f}us"
-                  f"{row['lateness_p99_us']:>9.0f}us{row['busy_p50_us']:>8.1f}us"
-                  f"{row['busy_p99_us']:>8.0f}us")
+                  f"{row['lateness_p99_us']:>9.1f}us{row['busy_p50_us']:>8.1f}us"
+                  f"{row['busy_p99_us']:>8.1f}us{'yes' if row['held'] else 'no':>6}")
+        print(f"highest rate held: {highest:.0f} Hz" if highest else "no rate held")
+        cost = python_callback_cost(args.ssp.with_name(args.ssp.name.replace(
+            ".ssp", "_native.ssp")) if "_native" not in args.ssp.name else args.ssp)
+        print(f"a component called back into Python per step (as the NI backend is): "
+              f"{cost['per_step_us']:.1f} us per step ({cost['native_us']:.2f} us/step with "
+              f"the plant native, {cost['python_us']:.2f} through Python)")
     return 0
 
 

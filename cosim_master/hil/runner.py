@@ -19,7 +19,7 @@ import math
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -27,12 +27,12 @@ from typing import Any
 
 from cosim_master.errors import ScenarioError
 from cosim_master.observers import default_observers
-from cosim_master.observers.base import GuardedObservers, RunStatus, component_warnings
+from cosim_master.observers.base import GuardedObservers, Observer, RunStatus, component_warnings
 from cosim_master.observers.progress import ProgressObserver
 from cosim_master.options import RunOptions
 from cosim_master.output_lock import OutputLock
 from cosim_master.overrides import apply_overrides
-from cosim_master.scan_run import build_run
+from cosim_master.scan_run import ScanRun, build_run
 from cosim_master.scenario import Scenario
 from cosim_master.ssp_loader import load
 
@@ -152,8 +152,12 @@ class HilResult:
     plan: HilPlan
 
 
-def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
+def run_hil(ssp: str | Path, options: HilOptions | None = None, *,
+            attach: Callable[[ScanRun], Sequence[Observer]] | None = None) -> HilResult:
     """Run ``ssp`` with its plant replaced by a DAQ, in real time.
+
+    ``attach(run)``, called once the run is built, returns observers that see the blocks
+    live (not deferred), notified first: the live view.
 
     Returns
     -------
@@ -223,7 +227,8 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None) -> HilResult:
         # A failing observer is detached and the status says what was lost (then not ok).
         guarded = GuardedObservers([],
                                    warnings=lambda: component_warnings(execution.components))
-        observers = guarded.wrap([DeferredObservers(guarded.wrap(standard)), timing,
+        live = list(attach(execution)) if attach is not None else []
+        observers = guarded.wrap([*live, DeferredObservers(guarded.wrap(standard)), timing,
                                   ProgressObserver(quiet=options.quiet)])
         checked: dict[str, Any] = {}
 

@@ -211,6 +211,17 @@ class AfmImageObserver(Observer):
                                              minlength=res * res)
             self._counts[scan] += np.bincount(pixels, minlength=res * res)
 
+    def accumulated(self, scan: int) -> tuple[np.ndarray, np.ndarray]:
+        """Channel sums ``(2, res, res)`` and sample counts ``(res, res)`` of ``scan`` so far.
+
+        Zeros for a scan no sample reached yet (the live view reads the images forming).
+        """
+        res = self._res
+        if scan not in self._counts:
+            return np.zeros((len(_CHANNELS), res, res)), np.zeros((res, res), dtype=np.int64)
+        return (self._sums[scan].reshape(len(_CHANNELS), res, res),
+                self._counts[scan].reshape(res, res))
+
     def finished(self, status: RunStatus) -> None:
         """Fill empty pixels and write a ``.gsf`` and a PNG per channel and scan."""
         info = self._info
