@@ -60,10 +60,12 @@ from typing import Any
 
 from es_controller_fmu.adapter import ParameterError
 from es_controller_fmu.line_metric import LineMetric
-from es_controller_fmu.params import LineMetricParams, check_real, param
+from es_controller_fmu.params import LineMetricParams, check_choice, check_real, param
+from es_controller_fmu.robust_law import ROBUST_TARGETS, GaussNewtonLaw
 from es_controller_fmu.windows import MovingIntegral
 
 __all__ = [
+    "LAWS",
     "ExtremumSeekingAdapter",
     "ExtremumSeekingParams",
     "MoppEstimator",
@@ -73,6 +75,10 @@ __all__ = [
 
 _INF = math.inf
 _sin = math.sin
+
+LAWS = ("paper", "robust")
+"""The adaptation laws: Section III exactly, or the Gauss-Newton step of
+:mod:`es_controller_fmu.robust_law`."""
 
 
 def _start_to_fmu(start: float | None) -> float:
@@ -115,8 +121,29 @@ class ExtremumSeekingParams(LineMetricParams):
         (the paper's choice), ``inf`` never (a dithered fixed rate). In the FMU a
         negative value stands for None.
     rate_max : float
-        Limit of ``|d eps_hat/d tau|`` (1/s, > 0); ``inf`` (default, the paper) is no
-        limit; ``a omega / 4`` makes far starts converge. In the FMU 0 stands for inf.
+        Limit of ``|d eps_hat/d tau|`` (1/s, > 0), under either law; ``inf`` (default,
+        the paper) is no limit; ``a omega / 4`` makes far starts of the paper's law
+        converge. In the FMU 0 stands for inf.
+    law : {"paper", "robust"}
+        The adaptation law: ``"paper"`` (default) is Section III,
+        ``d eps_hat/d tau = a^2 omega delta eta``; ``"robust"`` integrates the
+        Gauss-Newton step ``d`` of :mod:`es_controller_fmu.robust_law`,
+        ``d eps_hat/d tau = robust_gain d``, which converges from any start whatever the
+        slope of the line error. ``delta`` is the paper law's only; the ``robust_*``
+        fields are the robust law's only.
+    robust_target : {"mean", "centre"}
+        What the robust law holds at the optimum: ``"mean"`` (default) the dithered
+        scan's mean line error at the set point, ``"centre"`` the undithered scan's (the
+        ``eps*`` of Theorem 1; the dithered ``L_e`` then sits above it by the dither's
+        share).
+    robust_gain : float
+        ``kappa`` (1/s, > 0): ``d eps_hat/d tau = kappa d``.
+    robust_rate_max : float
+        ``rho`` (1/s, > 0): limit of ``|d ln eps_hat/d tau|`` under the robust law;
+        ``inf`` is none (in the FMU 0 stands for inf).
+    robust_slope_min, robust_slope_max : float
+        Clamp of the slope estimate ``zeta = dL_e/deps`` (nm per unit ``eps``,
+        ``0 < min < max``).
 
     Also the line-metric fields of :class:`~es_controller_fmu.params.LineMetricParams`.
     """
@@ -136,8 +163,23 @@ class ExtremumSeekingParams(LineMetricParams):
         "tau from which the optimiser runs; negative: T_l + 2 pi/omega"),
         fmu=(_start_to_fmu, _start_from_fmu))
     rate_max: float = param(math.inf, unit="1/s", description=(
-        "limit of |d eps_hat/d tau| (not in the paper; 0 or inf: none)"),
+        "limit of |d eps_hat/d tau|, either law (not in the paper; 0 or inf: none)"),
         fmu=(_rate_to_fmu, _rate_from_fmu))
+    law: str = param("paper", unit="", description=(
+        "adaptation law: paper (Section III, d eps_hat/d tau = a^2 omega delta eta) | "
+        "robust (Gauss-Newton step on the line metric: converges from any start)"))
+    robust_target: str = param("mean", unit="", description=(
+        "robust law: mean (the dithered scan's mean L_e at the set point) | centre "
+        "(the undithered scan's: eps* of Theorem 1)"))
+    robust_gain: float = param(200.0, unit="1/s", description=(
+        "robust law: kappa > 0, d eps_hat/d tau = kappa d (d: the Newton step)"))
+    robust_rate_max: float = param(20.0, unit="1/s", description=(
+        "robust law: limit rho > 0 of |d ln eps_hat/d tau| (0 or inf: none)"),
+        fmu=(_rate_to_fmu, _rate_from_fmu))
+    robust_slope_min: float = param(10.0, unit="nm", description=(
+        "robust law: lower clamp > 0 of the slope estimate dL_e/deps"))
+    robust_slope_max: float = param(1e4, unit="nm", description=(
+        "robust law: upper clamp of the slope estimate dL_e/deps (> robust_slope_min)"))
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -152,6 +194,13 @@ class ExtremumSeekingParams(LineMetricParams):
         if self.optimiser_start is not None:
             check_real(self, "optimiser_start", low=0.0, allow_inf=True)
         check_real(self, "rate_max", low=0.0, low_open=True, allow_inf=True)
+        check_choice(self, "law", LAWS)
+        check_choice(self, "robust_target", ROBUST_TARGETS)
+        check_real(self, "robust_gain", low=0.0, low_open=True)
+        check_real(self, "robust_rate_max", low=0.0, low_open=True, allow_inf=True)
+        slope_min = check_real(self, "robust_slope_min", low=0.0, low_open=True)
+        check_real(self, "robust_slope_max", low=slope_min, low_open=True,
+                   low_is="robust_slope_min")
 
     @property
     def dither_period(self) -> float:
@@ -263,9 +312,9 @@ class ExtremumSeekingAdapter:
         The parameters.
     """
 
-    __slots__ = ("L_e", "L_s", "_a", "_gain", "_hi", "_initial", "_lo", "_metric", "_mopp",
-                 "_omega", "_rate_max", "_start", "_tau_c", "eps", "eps_hat", "eta", "limit_active",
-                 "optimiser_on", "params", "q", "tau")
+    __slots__ = ("L_e", "L_s", "_a", "_gain", "_hi", "_initial", "_kappa", "_lo", "_metric",
+                 "_mopp", "_omega", "_rate_max", "_rho", "_robust", "_start", "_tau_c", "eps",
+                 "eps_hat", "eta", "limit_active", "optimiser_on", "params", "q", "tau")
 
     def __init__(self, params: ExtremumSeekingParams) -> None:
         if not isinstance(params, ExtremumSeekingParams):
@@ -281,6 +330,10 @@ class ExtremumSeekingAdapter:
         self._rate_max = params.rate_max
         self._metric = LineMetric(params)
         self._mopp = MoppEstimator(params.a, params.omega, params.tau_phi)
+        # law = "robust": the Newton step replaces the MOPP gradient (None: the paper's law).
+        self._robust = GaussNewtonLaw(params) if params.law == "robust" else None
+        self._kappa = params.robust_gain
+        self._rho = params.robust_rate_max
         self._init_scalars()
         self._initial = self.get_state()
 
@@ -319,21 +372,33 @@ class ExtremumSeekingAdapter:
             raise ValueError(f"step needs h >= 0 and a finite e_z, got h={h!r}, e_z={e_z!r}")
         tau = self.tau
         eps = self.eps
+        eps_hat = self.eps_hat
         L_e, L_s, q = self._metric.push(tau, e_z, eps)
-        eta = self._mopp.push(tau, q)
+        robust = self._robust
+        if robust is None:
+            eta = self._mopp.push(tau, q)
+        else:
+            newton = robust.push(tau, e_z, eps, L_e, eps_hat)
+            eta = robust.gradient
         # tau_{k+1} = tau_k + eps_k h, Kahan-compensated over 10^6 steps.
         dtau = eps * h
         y = dtau - self._tau_c
         tau_next = tau + y
         self._tau_c = (tau_next - tau) - y
         start = self._start
-        eps_hat = self.eps_hat
         if tau >= start:
-            rate = self._gain * eta
-            if rate > self._rate_max:
-                rate = self._rate_max
-            elif rate < -self._rate_max:
-                rate = -self._rate_max
+            if robust is None:
+                rate = self._gain * eta
+                limit = self._rate_max
+            else:
+                rate = self._kappa * newton
+                limit = self._rho * eps_hat  # |d ln eps_hat/d tau| <= rho
+                if limit > self._rate_max:
+                    limit = self._rate_max
+            if rate > limit:
+                rate = limit
+            elif rate < -limit:
+                rate = -limit
             eps_hat += rate * dtau
         lo = self._lo
         hi = self._hi
@@ -368,14 +433,17 @@ class ExtremumSeekingAdapter:
         return ("ExtremumSeekingAdapter", self.params,
                 (self.eps, self.tau, self._tau_c, self.eps_hat, self.q, self.L_e, self.L_s,
                  self.eta, self.limit_active, self.optimiser_on),
-                self._metric.snapshot(), self._mopp.snapshot())
+                self._metric.snapshot(), self._mopp.snapshot(),
+                None if self._robust is None else self._robust.snapshot())
 
     def set_state(self, state: tuple[Any, ...]) -> None:
         """Reinstate a snapshot from :meth:`get_state` of an adapter with equal params."""
-        tag, params, scalars, metric, mopp = state
+        tag, params, scalars, metric, mopp, robust = state
         if tag != "ExtremumSeekingAdapter" or params != self.params:
             raise ValueError("set_state: the state comes from another adapter or parameters")
         (self.eps, self.tau, self._tau_c, self.eps_hat, self.q, self.L_e, self.L_s,
          self.eta, self.limit_active, self.optimiser_on) = scalars
         self._metric.restore(metric)
         self._mopp.restore(mopp)
+        if self._robust is not None:
+            self._robust.restore(robust)

@@ -26,7 +26,7 @@ from es_controller_fmu.performance import (
     resolve_performance,
 )
 
-__all__ = ["LineMetricParams", "check_real", "param"]
+__all__ = ["LineMetricParams", "check_choice", "check_real", "param"]
 
 
 def param(default: Any = dataclasses.MISSING, *, unit: str, description: str,
@@ -105,6 +105,35 @@ def check_real(owner: object, name: str, *, low: float | None = None,
     if high is not None and (value > high or (high_open and value == high)):
         raise ParameterError(message)
     object.__setattr__(owner, name, value)
+    return value
+
+
+def check_choice(owner: object, name: str, choices: tuple[str, ...]) -> str:
+    """Check that ``owner.name`` is one of ``choices`` (exactly, case included).
+
+    Parameters
+    ----------
+    owner : dataclass instance
+        The parameter object.
+    name : str
+        Field name.
+    choices : tuple of str
+        The allowed values.
+
+    Returns
+    -------
+    str
+        The checked value.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``Class.name``, the allowed values and the value given.
+    """
+    value = getattr(owner, name)
+    if not (isinstance(value, str) and value in choices):
+        raise ParameterError(f"{type(owner).__name__}.{name} must be one of {list(choices)}, "
+                             f"got {value!r}")
     return value
 
 

@@ -6,6 +6,8 @@ scan rate and their gradient estimator are windows *in tau*. This module's one j
 those windows, each in O(1) amortised time per sample and without re-scanning:
 
 - :class:`MovingMax`: ``max`` over ``[tau - width, tau]`` (monotone deque).
+- :class:`MovingArgMax`: the same maximum, with where it lies in ``tau`` and a second
+  signal's value there (the robust law asks which scan rate made the line maximum).
 - :class:`MovingIntegral`: ``integral`` over ``[tau - width, tau]`` (running sum of
   trapezoids in a deque, periodically re-summed exactly so that it does not drift).
 - :class:`DelayLine`: the value at ``tau - delay``.
@@ -30,7 +32,7 @@ import math
 from collections import deque
 from typing import Any
 
-__all__ = ["DelayLine", "MovingIntegral", "MovingMax"]
+__all__ = ["DelayLine", "MovingArgMax", "MovingIntegral", "MovingMax"]
 
 
 def _check_width(name: str, value: float, *, allow_zero: bool) -> float:
@@ -113,6 +115,79 @@ class MovingMax:
         self._mono = deque(mono)
         self._edge_samples = deque(edge_samples)
         self.value = value
+
+
+class MovingArgMax:
+    """:class:`MovingMax` that also says where the maximum lies and what rode with it.
+
+    Each sample carries a payload (a second signal sampled with it). :meth:`push` returns
+    the same maximum as :class:`MovingMax`, and sets :attr:`tau_at` (its ``tau``) and
+    :attr:`payload_at` (the payload there, interpolated like the value when the maximum is
+    the interpolated trailing edge). Among equal maxima the newest sample counts.
+
+    Parameters
+    ----------
+    width : float
+        Window length in ``tau`` (> 0).
+    """
+
+    __slots__ = ("_edge_samples", "_mono", "payload_at", "tau_at", "value", "width")
+
+    def __init__(self, width: float) -> None:
+        self.width = _check_width("MovingArgMax width", width, allow_zero=False)
+        self._mono: deque[tuple[float, float, float]] = deque()
+        self._edge_samples: deque[tuple[float, float, float]] = deque()
+        self.value = 0.0
+        self.tau_at = 0.0
+        self.payload_at = 0.0
+
+    def reset(self) -> None:
+        """Forget all samples."""
+        self._mono.clear()
+        self._edge_samples.clear()
+        self.value = self.tau_at = self.payload_at = 0.0
+
+    def push(self, tau: float, value: float, payload: float) -> float:
+        """Add the sample ``(tau, value, payload)`` and return the maximum over the window."""
+        edge_samples = self._edge_samples
+        if edge_samples and tau < edge_samples[-1][0]:
+            raise _decreasing(tau, edge_samples[-1][0])
+        sample = (tau, value, payload)
+        edge_samples.append(sample)
+        mono = self._mono
+        while mono and mono[-1][1] <= value:
+            mono.pop()
+        mono.append(sample)
+        edge = tau - self.width
+        while mono[0][0] < edge:
+            mono.popleft()
+        tau_at, best, payload_at = mono[0]
+        while len(edge_samples) > 1 and edge_samples[1][0] <= edge:
+            edge_samples.popleft()
+        t0, v0, p0 = edge_samples[0]
+        if t0 < edge:
+            t1, v1, p1 = edge_samples[1]
+            fraction = (edge - t0) / (t1 - t0)
+            v_edge = v0 + (v1 - v0) * fraction
+            if v_edge > best:
+                best = v_edge
+                tau_at = edge
+                payload_at = p0 + (p1 - p0) * fraction
+        self.value = best
+        self.tau_at = tau_at
+        self.payload_at = payload_at
+        return best
+
+    def snapshot(self) -> tuple[Any, ...]:
+        """An independent copy of the state."""
+        return (tuple(self._mono), tuple(self._edge_samples), self.value, self.tau_at,
+                self.payload_at)
+
+    def restore(self, snap: tuple[Any, ...]) -> None:
+        """Reinstate a state returned by :meth:`snapshot`."""
+        mono, edge_samples, self.value, self.tau_at, self.payload_at = snap
+        self._mono = deque(mono)
+        self._edge_samples = deque(edge_samples)
 
 
 class MovingIntegral:

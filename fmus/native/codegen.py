@@ -13,9 +13,10 @@ twice:
   ``plant_models`` gives for each choice;
 - ``adapter_params.h`` for the scan-rate adapters, from the core's parameter dataclass:
   the parameter table, the FMU conversions (found by probing the fields' converters) and
-  ``__post_init__``'s checks in its order, recorded by wrapping ``check_real`` (bounds made
-  of other parameters are translated from their ``low_is``/``high_is`` text and checked to
-  give Python's value), and the built-in performance functions with their defaults;
+  ``__post_init__``'s checks in its order, recorded by wrapping ``check_real`` and
+  ``check_choice`` (bounds made of other parameters are translated from their
+  ``low_is``/``high_is`` text and checked to give Python's value; a String's allowed
+  values are copied), and the built-in performance functions with their defaults;
 - ``<modelIdentifier>.c``, the one translation unit that includes the hand-written C
   model of ``fmus/native/c/`` (see ``native.h`` there);
 - ``modelDescription.xml``, whose units, log categories, variables and model structure
@@ -129,7 +130,7 @@ NATIVE_SPECS: tuple[NativeSpec, ...] = (
     # The scan-rate adapters: parameters from the core's dataclass (adapter_params.h).
     NativeSpec("es_native", "es", "ExtremumSeekingAdapterNative",
                "es_controller_fmu.es_adapter_fmu:ExtremumSeekingAdapterFmu", "es_adapter.c",
-               ("nat_windows.c", "nat_adapter.c", "adapter_params.h")),
+               ("nat_windows.c", "nat_adapter.c", "adapter_params.h", "nat_robust_law.c")),
     NativeSpec("fixed_native", "fixed", "FixedRateAdapterNative",
                "es_controller_fmu.fixed_rate_adapter_fmu:FixedRateAdapterFmu",
                "fixed_rate_adapter.c", ("nat_windows.c", "nat_adapter.c", "adapter_params.h")),
@@ -365,10 +366,15 @@ def _recorded_checks(params_type: type, values: dict[str, Any]) -> tuple[Any, li
 
     calls: list[tuple] = []
     check, normalise = params_module.check_real, params_module.normalise_performance_params
+    check_choice = params_module.check_choice
 
     def record_check(owner: object, name: str, **kw: Any) -> float:
         calls.append(("check", f"{type(owner).__name__}.{name}", name, kw))
         return check(owner, name, **kw)
+
+    def record_choice(owner: object, name: str, choices: tuple[str, ...]) -> str:
+        calls.append(("choice", f"{type(owner).__name__}.{name}", name, tuple(choices)))
+        return check_choice(owner, name, choices)
 
     def record_performance(value: Any) -> Any:
         calls.append(("performance",))
@@ -380,6 +386,8 @@ def _recorded_checks(params_type: type, values: dict[str, Any]) -> tuple[Any, li
         for module in modules:
             if getattr(module, "check_real", None) is check:
                 stack.enter_context(mock.patch.object(module, "check_real", record_check))
+            if getattr(module, "check_choice", None) is check_choice:
+                stack.enter_context(mock.patch.object(module, "check_choice", record_choice))
         stack.enter_context(mock.patch.object(params_module, "normalise_performance_params",
                                               record_performance))
         params = params_type(**values)
@@ -492,6 +500,16 @@ def adapter_params_header(spec: NativeSpec) -> str:
         if call[0] == "performance":
             lines.append(f"    if (nat_performance(inst, report, {perf_args}, 0, perf)) "
                          "return -1;")
+            continue
+        if call[0] == "choice":
+            _, where, name, choices = call
+            if kinds.get(name) != "string":
+                raise ValueError(f"choice check of {name!r}, which is not a String field")
+            listed = ", ".join(_c_string(c) for c in choices)
+            lines.append(f"    {{ static const char *const choices[] = {{{listed}}};")
+            lines.append(f"      if (nat_check_choice(inst, report, {_c_string(where)}, "
+                         f"v->s[S_{name}], choices, {len(choices)}, "
+                         f"{_c_string(str(list(choices)))})) return -1; }}")
             continue
         _, where, name, kw = call
         if name not in names:

@@ -4,7 +4,9 @@
  * operation: line metric and performance q at tau_k, the MOPP gradient estimate eta,
  * tau_{k+1} = tau_k + eps_k h (Kahan-compensated), the optimiser's forward-Euler step in
  * tau with the rate limit, the projection of eps_hat onto [eps_min + a, eps_max - a],
- * and the dithered eps at tau_{k+1}. Outputs depend on the state only.
+ * and the dithered eps at tau_{k+1}. Outputs depend on the state only. Under law =
+ * "robust" the Newton step of nat_robust_law.c replaces the MOPP gradient, with its gain
+ * and its relative rate limit.
  */
 /* The windows live on the heap: model_rings lists them, fmi2_glue.c frees and copies them. */
 #define NAT_HEAP_STATE 1
@@ -12,11 +14,14 @@
 struct NatModel {
     NatValues v;
     double a, omega, gain, lo, hi, start, rate_max; /* as ExtremumSeekingAdapter's slots */
+    double kappa, rho;                              /* robust_gain, robust_rate_max */
+    int robust;                                     /* law = "robust" */
     double mopp_gain, mopp_phase;                   /* MoppEstimator's */
     double eps, tau, tau_c, eps_hat, q, L_e, L_s, eta;
     int limit_active, optimiser_on;
     NatLineMetric metric;
     NatMovingIntegral mopp;
+    NatGaussNewton newton;
 };
 
 static int model_rings(NatModel *m, NatRing **rings) {
@@ -25,7 +30,7 @@ static int model_rings(NatModel *m, NatRing **rings) {
     rings[2] = &m->metric.integral.samples;
     rings[3] = &m->metric.delay.samples;
     rings[4] = &m->mopp.samples;
-    return 5;
+    return 5 + nat_gn_rings(&m->newton, rings + 5);
 }
 
 static void model_publish(NatModel *m) {
@@ -69,6 +74,14 @@ static int model_configure(NatInstance *inst, NatModel *m, int report) {
     nat_integral_reset(&m->mopp);
     m->mopp_gain = omega / (a * NAT_PI);
     m->mopp_phase = omega * x[P_tau_phi];
+    m->robust = strcmp(m->v.s[S_law], "robust") == 0;
+    m->kappa = x[P_robust_gain];
+    m->rho = x[P_robust_rate_max];
+    if (m->robust &&
+        nat_gn_init(inst, report, &m->newton, a, omega, x[P_line_period], x[P_p], &perf,
+                    strcmp(m->v.s[S_robust_target], "mean") == 0, x[P_robust_slope_min],
+                    x[P_robust_slope_max]))
+        return -1;
     /* _init_scalars: eps_hat0 projected; the dither is zero at tau = 0 */
     double eps_hat = x[P_eps_hat0];
     if (m->lo > eps_hat) eps_hat = m->lo; /* max(eps_hat0, lo) */
@@ -98,22 +111,35 @@ static int model_do_step(NatInstance *inst, NatModel *m, double t, double h) {
                 NAT_MODEL_IDENTIFIER, nat_repr(h, sh, sizeof sh), nat_repr(e_z, se, sizeof se));
         return -1;
     }
-    double tau = m->tau, eps = m->eps;
+    double tau = m->tau, eps = m->eps, eps_hat = m->eps_hat, eta, newton = 0.0;
     if (nat_metric_push(inst, &m->metric, tau, e_z, eps, &L_e, &L_s, &q)) return -1;
-    if (nat_integral_push(inst, &m->mopp, tau, q * sin(m->omega * tau - m->mopp_phase),
-                          &integral))
-        return -1;
-    double eta = m->mopp_gain * integral;
+    if (!m->robust) {
+        if (nat_integral_push(inst, &m->mopp, tau, q * sin(m->omega * tau - m->mopp_phase),
+                              &integral))
+            return -1;
+        eta = m->mopp_gain * integral;
+    } else {
+        if (nat_gn_push(inst, &m->newton, tau, e_z, eps, L_e, eps_hat, &newton)) return -1;
+        eta = m->newton.gradient;
+    }
     /* tau_{k+1} = tau_k + eps_k h, Kahan-compensated over 10^6 steps. */
     double dtau = eps * h;
     double y = dtau - m->tau_c;
     double tau_next = tau + y;
     m->tau_c = (tau_next - tau) - y;
-    double start = m->start, eps_hat = m->eps_hat;
+    double start = m->start;
     if (tau >= start) {
-        double rate = m->gain * eta;
-        if (rate > m->rate_max) rate = m->rate_max;
-        else if (rate < -m->rate_max) rate = -m->rate_max;
+        double rate, limit;
+        if (!m->robust) {
+            rate = m->gain * eta;
+            limit = m->rate_max;
+        } else {
+            rate = m->kappa * newton;
+            limit = m->rho * eps_hat; /* |d ln eps_hat/d tau| <= rho */
+            if (limit > m->rate_max) limit = m->rate_max;
+        }
+        if (rate > limit) rate = limit;
+        else if (rate < -limit) rate = -limit;
         eps_hat += rate * dtau;
     }
     double lo = m->lo, hi = m->hi;

@@ -66,6 +66,24 @@ static int nat_check_real(const NatInstance *inst, int report, const char *where
     return -1;
 }
 
+/*
+ * params.check_choice: a String that is one of the allowed values (exactly), else
+ * "<Class>.<name> must be one of ['a', 'b'], got <repr>".
+ */
+NAT_MAYBE_UNUSED static int nat_check_choice(const NatInstance *inst, int report,
+                                             const char *where, const char *value,
+                                             const char *const *choices, int n,
+                                             const char *choices_text) {
+    for (int k = 0; k < n; ++k)
+        if (strcmp(value, choices[k]) == 0) return 0;
+    if (report) {
+        char shown[2 * NAT_STRLEN];
+        nat_log(inst, fmi2Error, "%s: %s must be one of %s, got %s", NAT_MODEL_IDENTIFIER,
+                where, choices_text, nat_repr_str(value, shown, sizeof shown));
+    }
+    return -1;
+}
+
 /* ---- performance functions ------------------------------------------------------------ */
 #define NAT_PERF_MAX_PARAMS 4
 

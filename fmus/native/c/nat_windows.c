@@ -1,7 +1,8 @@
 /*
  * nat_windows.c - the moving windows in tau of es_controller_fmu/windows.py, sample for
  * sample the same arithmetic: MovingMax (monotone deque plus the samples from the one
- * before the trailing edge on), MovingIntegral (running sum of trapezoids, re-summed
+ * before the trailing edge on), MovingArgMax (the same, with the tau of the maximum and
+ * the payload there, carried in each sample's third field), MovingIntegral (running sum of trapezoids, re-summed
  * exactly with math.fsum's algorithm at least once per window length) and DelayLine.
  *
  * The deques are ring buffers that grow by doubling (the number of samples in a window
@@ -206,6 +207,51 @@ static int nat_max_push(const NatInstance *inst, NatMovingMax *w, double tau, do
     return 0;
 }
 
+/* ---- MovingArgMax ----------------------------------------------------------------------- */
+typedef struct {
+    double width, value, tau_at, payload_at;
+    NatRing mono, edge; /* as NatMovingMax; each sample's a is its payload */
+} NatMovingArgMax;
+
+NAT_MAYBE_UNUSED static void nat_argmax_reset(NatMovingArgMax *w) {
+    w->mono.len = w->mono.head = 0;
+    w->edge.len = w->edge.head = 0;
+    w->value = w->tau_at = w->payload_at = 0.0;
+}
+
+NAT_MAYBE_UNUSED static int nat_argmax_push(const NatInstance *inst, NatMovingArgMax *w,
+                                            double tau, double value, double payload,
+                                            double *out) {
+    NatRing *edge_samples = &w->edge, *mono = &w->mono;
+    if (edge_samples->len && tau < nat_ring_back(edge_samples)->t)
+        return nat_decreasing(inst, tau, nat_ring_back(edge_samples)->t);
+    if (nat_ring_push(inst, edge_samples, tau, value, payload)) return -1;
+    while (mono->len && nat_ring_back(mono)->v <= value) mono->len -= 1;
+    if (nat_ring_push(inst, mono, tau, value, payload)) return -1;
+    double edge = tau - w->width;
+    while (nat_ring_at(mono, 0)->t < edge) nat_ring_pop_front(mono);
+    const NatSample *front = nat_ring_at(mono, 0);
+    double tau_at = front->t, best = front->v, payload_at = front->a;
+    while (edge_samples->len > 1 && nat_ring_at(edge_samples, 1)->t <= edge)
+        nat_ring_pop_front(edge_samples);
+    const NatSample *s0 = nat_ring_at(edge_samples, 0);
+    if (s0->t < edge) {
+        const NatSample *s1 = nat_ring_at(edge_samples, 1);
+        double fraction = (edge - s0->t) / (s1->t - s0->t);
+        double v_edge = s0->v + (s1->v - s0->v) * fraction;
+        if (v_edge > best) {
+            best = v_edge;
+            tau_at = edge;
+            payload_at = s0->a + (s1->a - s0->a) * fraction;
+        }
+    }
+    w->value = best;
+    w->tau_at = tau_at;
+    w->payload_at = payload_at;
+    *out = best;
+    return 0;
+}
+
 /* ---- MovingIntegral ------------------------------------------------------------------ */
 typedef struct {
     double width, total, value;
@@ -288,7 +334,7 @@ static int nat_delay_push(const NatInstance *inst, NatDelayLine *w, double tau, 
  * The FMU state of a model with windows: the model's struct, then the live samples of
  * each ring. Reading keeps the destination's buffers (their pointers are not state).
  */
-#define NAT_MAX_RINGS 8
+#define NAT_MAX_RINGS 16
 
 static size_t nat_state_size(size_t msize, NatRing *const *rings, int n) {
     size_t size = msize;
