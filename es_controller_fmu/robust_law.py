@@ -54,7 +54,7 @@ undithered scan's (the rate of the paper's Theorem 1)."""
 _sin = math.sin
 _INF = math.inf
 _FD_L = 1e-3  # central-difference step of L_e, relative to 1 + |L| (nm)
-_FD_S = 1e-3  # central-difference step of L_s, relative to eps_hat
+_FD_S = 1e-2  # central-difference step of L_s, relative to eps_hat
 
 
 class GaussNewtonLaw:
@@ -74,11 +74,13 @@ class GaussNewtonLaw:
         ``G = dq/deps`` of the model at ``eps_hat`` (nm^2 per unit ``eps``).
     eps_e : float
         The rate behind the latest ``L_e``.
+    newton : float
+        The latest Newton step ``d``.
     """
 
     __slots__ = ("_a", "_behind", "_mean_share", "_omega", "_p", "_perf", "_period",
                  "_push_behind", "_slope_max", "_slope_min", "_w_e", "_w_ee", "_w_l", "_w_le",
-                 "_w_s", "_weighted", "eps_e", "gradient", "slope")
+                 "_w_s", "_weighted", "eps_e", "gradient", "newton", "slope")
 
     def __init__(self, params: ExtremumSeekingParams) -> None:
         self._a = params.a
@@ -109,6 +111,7 @@ class GaussNewtonLaw:
         self.slope = self._slope_max
         self.gradient = 0.0
         self.eps_e = 0.0
+        self.newton = 0.0
 
     def _behind_max(self, tau: float, e_z: float, eps: float) -> tuple[float, float]:
         """``(eps_e, s_e)`` for ``p = inf``: at the sample holding the line maximum."""
@@ -172,14 +175,31 @@ class GaussNewtonLaw:
         if self._mean_share and span > 0.0:
             offset += self._a * (i_s / span)
         L_model = L_e + slope * offset
-        step, gradient = self._newton(L_model, eps_hat, slope)
+        step, gradient = self.newton_step(L_model, eps_hat, slope)
         self.slope = slope
         self.gradient = gradient
         self.eps_e = eps_e
+        self.newton = step
         return step
 
-    def _newton(self, L: float, L_s: float, slope: float) -> tuple[float, float]:
-        """``(d, G)`` of the model at ``(L, L_s)``, derivatives by central differences."""
+    def newton_step(self, L: float, L_s: float, slope: float) -> tuple[float, float]:
+        """The Gauss-Newton step of the model at ``(L, L_s)`` with slope ``zeta``.
+
+        Parameters
+        ----------
+        L : float
+            The model's line metric at ``eps_hat`` (nm).
+        L_s : float
+            The model's delayed rate, ``eps_hat``.
+        slope : float
+            ``zeta`` (nm per unit ``eps``).
+
+        Returns
+        -------
+        (d, G) : tuple of float
+            The step and the gradient ``dq/deps``, the derivatives of ``q`` by central
+            differences (steps ``1e-3 (1 + |L|)`` nm and ``1e-2 L_s``).
+        """
         q = self._perf
         h_l = _FD_L * (1.0 + abs(L))
         h_s = _FD_S * L_s
@@ -207,11 +227,12 @@ class GaussNewtonLaw:
                   else tuple(w.snapshot() for w in self._weighted))
         return (behind, self._w_l.snapshot(), self._w_e.snapshot(), self._w_le.snapshot(),
                 self._w_ee.snapshot(), self._w_s.snapshot(), self.slope, self.gradient,
-                self.eps_e)
+                self.eps_e, self.newton)
 
     def restore(self, snap: tuple[Any, ...]) -> None:
         """Reinstate a state returned by :meth:`snapshot`."""
-        behind, w_l, w_e, w_le, w_ee, w_s, self.slope, self.gradient, self.eps_e = snap
+        (behind, w_l, w_e, w_le, w_ee, w_s, self.slope, self.gradient, self.eps_e,
+         self.newton) = snap
         if self._behind is not None:
             self._behind.restore(behind)
         else:

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from es_controller_fmu.windows import DelayLine, MovingIntegral, MovingMax
+from es_controller_fmu.windows import DelayLine, MovingArgMax, MovingIntegral, MovingMax
 
 # Non-uniform spacings spanning two decades, values of both signs.
 _spacing = st.floats(min_value=1e-3, max_value=0.3, allow_nan=False)
@@ -64,6 +64,29 @@ def test_moving_max_equals_brute_force(samples: list[tuple[float, float]],
         got = window.push(taus[j], vals[j])
         want = _brute_max(taus[:j + 1], vals[:j + 1], taus[j] - width, taus[j])
         assert got == pytest.approx(want, rel=1e-12, abs=1e-12)
+
+
+@settings(max_examples=150, deadline=None)
+@given(samples=_samples, width=_width)
+def test_moving_arg_max_finds_the_maximum_and_its_payload(samples: list[tuple[float, float]],
+                                                          width: float) -> None:
+    # The payload is a known function of tau (3 tau - 1), so wherever the maximum lies,
+    # sample or interpolated edge, the payload there is 3 tau_at - 1.
+    taus, vals = _abscissae(samples)
+    window, plain = MovingArgMax(width), MovingMax(width)
+    for j in range(len(taus)):
+        got = window.push(taus[j], vals[j], 3.0 * taus[j] - 1.0)
+        assert got == plain.push(taus[j], vals[j])  # the same value, bit for bit
+        lo = taus[j] - width
+        assert max(lo, taus[0]) <= window.tau_at <= taus[j]
+        assert _interp(taus[:j + 1], vals[:j + 1], window.tau_at) == pytest.approx(
+            got, rel=1e-12, abs=1e-12)
+        assert window.payload_at == pytest.approx(3.0 * window.tau_at - 1.0, abs=1e-9)
+        # Among equal maxima the newest sample counts.
+        inside = [t for t, v in zip(taus[:j + 1], vals[:j + 1], strict=True)
+                  if t >= lo and v == got]
+        if inside and window.tau_at != lo:
+            assert window.tau_at == inside[-1]
 
 
 @settings(max_examples=150, deadline=None)
@@ -137,41 +160,57 @@ def test_repeated_tau_adds_a_zero_length_interval() -> None:
     assert window.push(1.0, 3.0) == pytest.approx(0.5 + 1.5)
 
 
-@pytest.mark.parametrize("cls", [MovingMax, MovingIntegral, DelayLine],
-                         ids=["max", "integral", "delay"])
+def test_moving_arg_max_takes_the_payload_of_an_interpolated_edge() -> None:
+    window = MovingArgMax(1.0)
+    window.push(0.0, 0.0, 0.0)
+    window.push(0.5, 10.0, 2.0)
+    assert window.push(1.0, 0.0, 4.0) == 10.0
+    assert (window.tau_at, window.payload_at) == (0.5, 2.0)
+    # At tau = 1.75 the edge (0.75) lies half-way between 0.5 and 1.0.
+    assert window.push(1.75, 0.0, 6.0) == pytest.approx(5.0)
+    assert window.tau_at == 0.75
+    assert window.payload_at == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize("cls", [MovingMax, MovingIntegral, DelayLine, MovingArgMax],
+                         ids=["max", "integral", "delay", "arg-max"])
 def test_decreasing_tau_is_an_error(cls: type) -> None:
     window = cls(1.0)
-    window.push(1.0, 0.0)
+    args = (0.0,) * (2 if cls is MovingArgMax else 1)
+    window.push(1.0, *args)
     with pytest.raises(ValueError, match="tau must be non-decreasing"):
-        window.push(0.5, 0.0)
+        window.push(0.5, *args)
 
 
 @pytest.mark.parametrize(("cls", "bad", "match"), [
     (MovingMax, 0.0, "MovingMax width must be a finite number > 0"),
+    (MovingArgMax, math.nan, "MovingArgMax width must be a finite number > 0"),
     (MovingIntegral, -1.0, "MovingIntegral width must be a finite number > 0"),
     (MovingIntegral, math.inf, "MovingIntegral width must be a finite number > 0"),
     (DelayLine, -0.1, "DelayLine delay must be a finite number >= 0"),
     (DelayLine, math.nan, "DelayLine delay must be a finite number >= 0"),
-], ids=["max-zero", "integral-negative", "integral-inf", "delay-negative", "delay-nan"])
+], ids=["max-zero", "arg-max-nan", "integral-negative", "integral-inf", "delay-negative",
+        "delay-nan"])
 def test_bad_width_is_rejected(cls: type, bad: float, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         cls(bad)
 
 
-@pytest.mark.parametrize("cls", [MovingMax, MovingIntegral, DelayLine],
-                         ids=["max", "integral", "delay"])
+@pytest.mark.parametrize("cls", [MovingMax, MovingIntegral, DelayLine, MovingArgMax],
+                         ids=["max", "integral", "delay", "arg-max"])
 def test_snapshot_is_independent_and_reusable(cls: type) -> None:
     rng = random.Random(3)
     window = cls(0.2)
+    extra = (1.5,) if cls is MovingArgMax else ()
     tau = 0.0
     for _ in range(300):
         tau += rng.uniform(1e-3, 1e-2)
-        window.push(tau, rng.uniform(-1, 1))
+        window.push(tau, rng.uniform(-1, 1), *extra)
     snap = window.snapshot()
-    future = [(tau + 0.005 * (i + 1), rng.uniform(-1, 1)) for i in range(200)]
-    first = [window.push(t, v) for t, v in future]
+    future = [(tau + 0.005 * (i + 1), rng.uniform(-1, 1), *extra) for i in range(200)]
+    first = [window.push(*sample) for sample in future]
     for _ in range(2):  # restoring twice gives the same continuation twice
         window.restore(snap)
-        assert [window.push(t, v) for t, v in future] == first
+        assert [window.push(*sample) for sample in future] == first
     window.reset()  # a reset window has no history: one sample at tau = 0
-    assert window.push(0.0, 2.0) == (0.0 if cls is MovingIntegral else 2.0)
+    assert window.push(0.0, 2.0, *extra) == (0.0 if cls is MovingIntegral else 2.0)

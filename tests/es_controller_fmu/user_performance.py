@@ -28,3 +28,8 @@ def returns_text(L_e: float, L_s: float, e_z_star: float, params: Mapping[str, f
 
 def raises(L_e: float, L_s: float, e_z_star: float, params: Mapping[str, float]) -> float:
     raise RuntimeError("boom")
+
+
+def speed_only(L_e: float, L_s: float, e_z_star: float, params: Mapping[str, float]) -> float:
+    """``L_s``: reward speed, ignore the error (no curvature: a Newton model without optimum)."""
+    return L_s

@@ -5,7 +5,9 @@
   :class:`FixedRateAdapter` at every step: generated ``e_z`` that drives ``eps_hat`` onto
   both limits, ``p = 1, 1.5, 2, 3, inf``, every built-in performance function, a rate
   limit and an optimiser start, variable and zero steps; the recorded Scenario One and Two
-  runs of the reference simulator; the pythonfmu FMU;
+  runs of the reference simulator; the pythonfmu FMU; and the same under
+  ``law = "robust"`` (both targets, its rate limits, the clamps of its slope, far starts
+  on the synthetic plant of issue 13);
 - the same parameter refusals with the wrapper's messages; a ``module:function``
   performance refused naming ``performance`` and the Python FMU;
 - FMU state get/set/serialise restores the window buffers (also into a fresh instance).
@@ -144,6 +146,54 @@ def test_both_limits_are_hit_and_left(paths: dict[str, Path]) -> None:
     assert not limit[0] and np.any(np.diff(limit.astype(int)) == -1)  # and left again
 
 
+OMEGA_L = 2.0 * math.pi / 0.01
+
+
+@pytest.mark.parametrize(("params", "c", "scale"), [
+    ({"eps_hat0": 0.004}, 300.0, 25.0),  # 0.3 eps*: up at the relative rate limit
+    ({"eps_hat0": 0.15}, 120.0, 2.0),  # 4.5 eps*: down
+    ({"robust_target": "centre", "p": 2.0, "eps_hat0": 0.05}, 150.0, 3.0),
+    ({"p": 1.5, "performance": "setpoint_speed", "eps_hat0": 0.02}, 200.0, 5.0),
+    ({"p": 3.0, "performance": "speed_accuracy", "eps_hat0": 0.02}, 40.0, 10.0),
+    ({"performance": "asymmetric_setpoint", "robust_rate_max": 3.0, "rate_max": 0.05,
+      "eps_hat0": 0.1}, 100.0, 2.0),
+    ({"robust_slope_min": 400.0, "robust_slope_max": 500.0, "robust_gain": 50.0,
+      "eps_hat0": 0.03}, 150.0, 4.0),  # the slope estimate clamped from below
+    ({"robust_slope_min": 20.0, "robust_slope_max": 60.0, "eps_hat0": 0.03}, 150.0, 4.0),
+    ({"eps_hat0": 0.025, "eps_max": 0.03, "eps_min": 0.02}, 60.0, 4.0),  # held at eps_max
+], ids=["far-below", "far-above", "centre-p2", "p1.5-setpoint-speed", "p3-speed-accuracy",
+        "asymmetric-rate-limits", "slope-at-min", "slope-at-max", "upper-limit"])
+def test_robust_law_is_bit_identical_to_the_core(paths: dict[str, Path], params: dict,
+                                                 c: float, scale: float) -> None:
+    core = ExtremumSeekingAdapter(ExtremumSeekingParams(law="robust", **params))
+    n = 10_000
+    h = scale * VARIABLE_STEPS[:n]  # zero steps included; longer where eps is small
+    noise = 0.1 * np.random.default_rng(17).standard_normal(n)
+
+    def e_z(k: int, eps: float) -> float:  # the synthetic plant of issue 13, with noise
+        return c * eps * math.sin(OMEGA_L * core.tau) + noise[k]
+
+    rows = _compare_with_core(paths[ES], core, e_z, h)
+    assert core.tau > core.params.optimiser_start_tau + core.params.dither_period
+    assert np.ptp(rows[:, 1]) > 0.1 * core.params.a  # the robust law moved eps_hat
+    assert np.all(np.isfinite(rows[:, 5]))  # eta: its gradient
+
+
+def test_robust_law_is_bit_identical_to_the_pythonfmu_fmu(paths: dict[str, Path]) -> None:
+    params = adapter_parameters(ExtremumSeekingParams(law="robust", p=2.0, eps_hat0=0.05,
+                                                      robust_target="centre"))
+    inputs = {"e_z": _e_z(3000, 19, 1.0)}
+    results = []
+    for name in (ES, "ExtremumSeekingAdapterFmu"):
+        fmu = FmuInstance(paths[name], params)
+        try:
+            results.append(fmu.replay(inputs, REALS, 10.0 * VARIABLE_STEPS[:3000]))
+        finally:
+            fmu.close()
+    assert np.array_equal(results[0], results[1])
+    assert np.ptp(results[0][:, 1]) > 0.0  # past the optimiser's start: eps_hat moved
+
+
 @pytest.mark.parametrize("params", [{}, {"p": 2.0, "performance": "speed_accuracy"}],
                          ids=["p-inf", "p2"])
 def test_fixed_rate_adapter_is_bit_identical_to_the_core(paths: dict[str, Path],
@@ -216,13 +266,21 @@ def _python_refusal(cls: type, params: dict[str, Any]) -> str:
     (ES, {"performance_params": "w=1; w=2"}),
     (ES, {"performance_params": "w=inf"}),
     (ES, {"performance_params": "w=x", "a": -1.0}),  # the string is parsed first
+    (ES, {"law": "Robust"}),
+    (ES, {"law": "robust", "robust_target": "middle"}),
+    (ES, {"law": "robust", "robust_gain": 0.0}),
+    (ES, {"robust_rate_max": -1.0}),
+    (ES, {"robust_slope_min": 0.0}),
+    (ES, {"robust_slope_max": 5.0}),
+    (ES, {"law": "paper ", "a": 0.0}),  # the numbers are checked before the strings
     (FIXED, {"eps_fixed": 0.0}),
     (FIXED, {"tau_phi": -1.0}),
 ], ids=["a", "omega", "delta-nan", "eps_min", "eps_max", "eps_hat0-high", "eps_hat0-low",
         "rate_max", "line_period", "p", "e_z_star", "tau_phi", "unknown-performance",
         "unknown-param", "param-of-none", "not-name-value", "bad-key", "spaced-key",
         "hex", "unknown-sorted", "twice", "not-finite",
-        "parsed-first", "eps_fixed", "fixed-tau_phi"])
+        "parsed-first", "law", "robust_target", "robust_gain", "robust_rate_max",
+        "robust_slope_min", "robust_slope_max", "law-after-a", "eps_fixed", "fixed-tau_phi"])
 def test_the_refusal_is_the_python_wrappers_message(paths: dict[str, Path], name: str,
                                                     params: dict) -> None:
     cls = ExtremumSeekingAdapterFmu if name == ES else FixedRateAdapterFmu
@@ -278,9 +336,13 @@ def _run(fmu: FmuInstance, e_z: np.ndarray) -> np.ndarray:
     return fmu.replay({"e_z": e_z}, REALS, 1e-4)
 
 
-@pytest.mark.parametrize("name", [ES, FIXED])
-def test_state_restores_the_windows(paths: dict[str, Path], name: str) -> None:
-    params = {"eps_fixed": 0.02} if name == FIXED else {"eps_hat0": 0.05, "p": 2.0}
+@pytest.mark.parametrize(("name", "params"), [
+    (ES, {"eps_hat0": 0.05, "p": 2.0}),
+    (ES, {"eps_hat0": 0.05, "law": "robust"}),
+    (ES, {"eps_hat0": 0.05, "p": 1.5, "law": "robust"}),
+    (FIXED, {"eps_fixed": 0.02}),
+], ids=["es-paper", "es-robust-p-inf", "es-robust-p1.5", "fixed"])
+def test_state_restores_the_windows(paths: dict[str, Path], name: str, params: dict) -> None:
     e_z = _e_z(9000, 13, 1.0)
     fmu = FmuInstance(paths[name], params)
     fresh = FmuInstance(paths[name], params, instance="fresh")

@@ -65,12 +65,12 @@ static int nat_gn_init(const NatInstance *inst, int report, NatGaussNewton *g, d
     return 0;
 }
 
-/* _newton: (d, G) of the model at (L, L_s), derivatives by central differences. */
+/* newton_step: (d, G) of the model at (L, L_s), derivatives by central differences. */
 static int nat_gn_newton(const NatInstance *inst, const NatGaussNewton *g, double L, double L_s,
                          double slope, double *step, double *gradient_out) {
     const NatPerformance *f = &g->perf;
     double h_l = 1e-3 * (1.0 + fabs(L)); /* _FD_L */
-    double h_s = 1e-3 * L_s;             /* _FD_S */
+    double h_s = 1e-2 * L_s;             /* _FD_S */
     double q_0 = nat_performance_q(f, L, L_s);
     double q_lp = nat_performance_q(f, L + h_l, L_s);
     double q_lm = nat_performance_q(f, L - h_l, L_s);
