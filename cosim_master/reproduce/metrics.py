@@ -20,6 +20,7 @@ __all__ = [
     "rank_correlation",
     "relative_spread",
     "rms",
+    "settled_after",
     "settling_tau",
     "total_variation_rate",
 ]
@@ -72,6 +73,45 @@ def settling_tau(x: ArrayLike, error: ArrayLike, band: float) -> float:
         return float(x[0])
     last = int(outside[-1])
     return float(x[last + 1]) if last + 1 < len(x) else float("nan")
+
+
+def settled_after(x: ArrayLike, values: ArrayLike, period: float, target: float, band: float,
+                  hold: ArrayLike | None = None) -> float:
+    """Whole periods after which every period's mean of ``values`` stays near ``target``.
+
+    The samples are cut into periods ``[k P, (k + 1) P)`` of ``x`` (the last, partial one
+    dropped); period ``k`` is good when ``|mean / target - 1| <= band`` and no sample of it
+    has ``hold`` set. Returns the first ``K`` such that every period from ``K`` on is good
+    (0 if all are), NaN if the last whole period is not.
+
+    Parameters
+    ----------
+    x : array_like
+        Increasing abscissa (``tau``).
+    values : array_like
+        The signal (``L_e``), sampled on ``x``.
+    period : float
+        ``P`` (> 0).
+    target : float
+        Non-zero.
+    band : float
+        Relative tolerance.
+    hold : array_like of bool, optional
+        A flag that spoils its period (``limit_active``).
+    """
+    x, v = np.asarray(x, float), np.asarray(values, float)
+    flags = np.zeros(len(x), bool) if hold is None else np.asarray(hold, bool)
+    index = np.floor((x - x[0]) / period).astype(int)
+    whole = int(index[-1])  # periods 0 .. whole-1 are whole
+    good = []
+    for k in range(whole):
+        rows = index == k
+        good.append(bool(rows.any()) and abs(v[rows].mean() / target - 1.0) <= band
+                    and not flags[rows].any())
+    if not good or not good[-1]:
+        return float("nan")
+    bad = [k for k, ok in enumerate(good) if not ok]
+    return float(bad[-1] + 1 if bad else 0)
 
 
 def total_variation_rate(x: ArrayLike, values: ArrayLike) -> float:

@@ -8,7 +8,7 @@ is drawn and measured is the figure modules, and the report is
     build/             the FMUs and SSPs (built once; --rebuild to rebuild)
     runs/<label>-<key>/  every scan's results (skipped when finished before)
     runs.csv           one row per scan: status, duration, L_e and eps statistics
-    sim1_1.png ...     the figures
+    sim1_1.png ...     the figures (robust_basin.png: the two adaptation laws of the ES adapter)
     sim3_2.csv         the trade-off points of sim3_2
     results.md         claim / our number / holds?, with criteria and notes
     results.json       the same, with every measured number
@@ -27,7 +27,7 @@ from cosim_master.sweep.cluster import open_client
 from cosim_master.sweep.executor import Log, find_finished, run_points
 from cosim_master.sweep.table import table_rows, write_table
 
-from . import raster, scenario_one, scenario_two
+from . import basin, raster, scenario_one, scenario_two
 from .plan import FIGURES, STEP, Plan, ReproduceConfig, make_plan
 from .results import FigureResult, write_results
 from .runset import MissingRun, RunSet
@@ -45,6 +45,7 @@ FIGURE_MAKERS: dict[str, FigureMaker] = {
     "sim2_1": scenario_two.sim2_1,
     "sim2_2": scenario_two.sim2_2,
     "sim2_4": scenario_two.sim2_4,
+    "robust_basin": basin.robust_basin,
 }
 
 # Summary fields of runs.csv.

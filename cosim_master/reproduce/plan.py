@@ -39,7 +39,8 @@ __all__ = [
     "make_plan",
 ]
 
-FIGURES = ("sim1_1", "sim1_2", "sim1_4", "sim3_1", "sim3_2", "sim2_1", "sim2_2", "sim2_4")
+FIGURES = ("sim1_1", "sim1_2", "sim1_4", "sim3_1", "sim3_2", "sim2_1", "sim2_2", "sim2_4",
+           "robust_basin")
 
 # Which families each figure reads (sim2_1 overlays the optimum seen by the fixed scan).
 FIGURE_FAMILIES: Mapping[str, tuple[str, ...]] = {
@@ -51,6 +52,7 @@ FIGURE_FAMILIES: Mapping[str, tuple[str, ...]] = {
     "sim2_1": ("s2_start", "s2_fixed"),
     "sim2_2": ("s2_lines",),
     "sim2_4": ("s2_start", "s2_fixed"),
+    "robust_basin": ("basin_s1",),  # and synthetic scans, run by the figure itself
 }
 
 EPS_MAX_FRACTION = 0.9
@@ -92,6 +94,16 @@ class ReproduceConfig:
         The paper's Ren speed (um/s).
     record_every : int
         Recording decimation of every run.
+    basin_slopes : tuple of float
+        Slopes ``c`` (nm) of the synthetic plants of robust_basin.
+    basin_factors : tuple of float
+        Its starts, ``eps_hat(0) / eps*``.
+    basin_periods : float
+        Length of each synthetic scan, in dither periods.
+    basin_lines : int
+        ``N`` of its Scenario One scans (both laws).
+    basin_start : float
+        Their ``eps_hat(0)``.
     """
 
     name: str = "full"
@@ -109,6 +121,11 @@ class ReproduceConfig:
     e_z_star: float = theory.E_Z_STAR
     xdot_star: float = 10.0
     record_every: int = 10
+    basin_slopes: tuple[float, ...] = (75.0, 106.0, 150.0, 212.0, 300.0, 424.0, 600.0)
+    basin_factors: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 4.0)
+    basin_periods: float = 60.0
+    basin_lines: int = 20
+    basin_start: float = 0.005
 
     @classmethod
     def full(cls) -> ReproduceConfig:
@@ -130,7 +147,8 @@ class ReproduceConfig:
         return cls(name="quick", n_one=60, lines_one=(20, 30, 40), n_raster=20,
                    e_z_stars=(3.0, 4.0, 5.0), xdot_stars=(10.0, 20.0, 40.0),
                    raster_fixed_rates=(0.012, 0.018, 0.027), n_two=50,
-                   lines_two=(50, 75, 100))
+                   lines_two=(50, 75, 100), basin_slopes=(75.0, 212.0, 600.0),
+                   basin_factors=(0.25, 1.0, 4.0), basin_periods=40.0)
 
     def check_starts(self) -> None:
         """Refuse initial values above the ``eps_max`` of their runs."""
@@ -327,6 +345,11 @@ def make_plan(config: ReproduceConfig, build_dir: str | Path,
             (("n_lines", c.lines_two),
              ("adapter.eps_max", tuple(eps_max_for("spiral", n) for n in c.lines_two))),
             mode="list", run=_settings(c, scans=2)), 0.025),
+        # Far below the optimum at small N: where the paper's law cycles between its limits.
+        "basin_s1": (SweepSpec(
+            "basin_s1", one, (*_adaptive_base(c.basin_lines, "raster"),
+                              ("adapter.eps_hat0", c.basin_start)),
+            (("adapter.law", ("paper", "robust")),), run=_settings(c)), 0.01),
     }
     for name, (spec, eps_guess) in specs.items():
         if not plan.needs(name):

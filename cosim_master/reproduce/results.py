@@ -61,6 +61,8 @@ class FigureResult:
         The raw measured values (JSON-able), by name.
     notes : list of str
         Anything a reader should know (a failed run, a choice we made).
+    tables : list of (list of str, list of list of str)
+        Tables for the report: a header and rows of cells.
     """
 
     figure: str
@@ -69,6 +71,7 @@ class FigureResult:
     claims: list[Claim] = field(default_factory=list)
     numbers: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    tables: list[tuple[list[str], list[list[str]]]] = field(default_factory=list)
 
     def claim(self, claim: str, measured: str, holds: bool | None, criterion: str) -> None:
         """Add a claim of this figure."""
@@ -117,13 +120,19 @@ def write_results(results: Sequence[FigureResult], folder: str | Path, *,
             lines.append(f"- *{c.claim}* — {verdict(c.holds)}: {c.criterion}")
         lines += [f"- {note}" for note in result.notes]
         lines.append("")
+        for columns, rows in result.tables:
+            lines.append("| " + " | ".join(_cell(c) for c in columns) + " |")
+            lines.append("|" + "---|" * len(columns))
+            lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in rows]
+            lines.append("")
     md = folder / "results.md"
     _replace(md, "\n".join(lines))
     data = {
         "header": _jsonable(dict(header)),
         "figures": {r.figure: {"title": r.title, "files": [Path(f).name for f in r.files],
                                "claims": [_jsonable(vars(c)) for c in r.claims],
-                               "numbers": _jsonable(r.numbers), "notes": r.notes}
+                               "numbers": _jsonable(r.numbers), "notes": r.notes,
+                               "tables": [{"header": h, "rows": rows} for h, rows in r.tables]}
                     for r in results},
     }
     js = folder / "results.json"

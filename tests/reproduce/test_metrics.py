@@ -56,3 +56,23 @@ def test_power_law_fit_recovers_its_law() -> None:
     assert law(40.0) == pytest.approx(10.0)
     with pytest.raises(ValueError, match="two positive"):
         metrics.fit_power_law([1.0, -1.0], [1.0, 1.0])
+
+
+def test_settled_after_counts_whole_periods() -> None:
+    # Period P = 1, 10 samples each; the mean is 5 (off) in periods 0-2, 4 after, with a
+    # flagged sample in period 4: settled from period 5 on.
+    # Periods 0-7 whole; the one holding the last sample (8) counts as partial.
+    x = np.arange(0.0, 9.0, 0.1)[:90] + 1e-9
+    values = np.where(x < 3.0, 5.0, 4.0)
+    hold = np.zeros(len(x), bool)
+    hold[45] = True
+    assert metrics.settled_after(x, values, 1.0, 4.0, 0.02, hold) == 5.0
+    assert metrics.settled_after(x, values, 1.0, 4.0, 0.02) == 3.0
+    assert metrics.settled_after(x, np.full(len(x), 4.05), 1.0, 4.0, 0.02) == 0.0
+    # Off in the last whole period: never settled; off in the partial one: not counted.
+    late = np.where((x >= 7.0) & (x < 8.0), 4.5, 4.0)
+    assert metrics.settled_after(x, np.where(x >= 8.0, 4.5, 4.0), 1.0, 4.0, 0.02) == 0.0
+    assert math.isnan(metrics.settled_after(x, late, 1.0, 4.0, 0.02))
+    # The mean of a period counts, not its samples: 3.9 and 4.1 alternating are 4.0.
+    wobble = np.where(np.arange(len(x)) % 2 == 0, 3.9, 4.1)
+    assert metrics.settled_after(x, wobble, 1.0, 4.0, 0.02) == 0.0

@@ -45,7 +45,12 @@ def test_full_plan_is_the_papers_study() -> None:
     for point in plan.points:
         families.setdefault(point.meta["family"], []).append(point)
     assert sorted(families) == sorted(["s1_start", "s1_lines", "raster_es", "raster_ren",
-                                       "raster_fixed", "s2_start", "s2_lines"])
+                                       "raster_fixed", "s2_start", "s2_lines", "basin_s1"])
+    # robust_basin: Scenario One at N = 20 from 0.005, once per law, nothing else changed.
+    basin = {dict(p.values)["adapter.law"]: dict(p.overrides) for p in families["basin_s1"]}
+    assert sorted(basin) == ["paper", "robust"]
+    assert all(o["n_lines"] == 20 and o["adapter.eps_hat0"] == 0.005 for o in basin.values())
+    assert basin["paper"].keys() == basin["robust"].keys()
     assert sorted(dict(p.values)["adapter.eps_hat0"] for p in families["s1_start"]) == [
         0.01, 0.02, 0.04]
     assert all(dict(p.overrides)["n_lines"] == 100 for p in families["s1_start"])
@@ -72,9 +77,11 @@ def test_a_figure_subset_plans_only_its_runs() -> None:
 
 def test_quick_plan_fits_the_ci_budget() -> None:
     # About 10 minutes on 2 cores at ~6000 steps/s per worker: ~7e6 steps, i.e. 700 s of
-    # physical time at 10 kHz, fixed-rate follow-ups (~2 x 40 s) included.
+    # physical time at 10 kHz, fixed-rate follow-ups (~2 x 40 s) included; robust_basin's
+    # two scans at N = 20 add 39 s to the estimate (about 60 s in fact: the paper's law
+    # crawls at eps_min for part of its scan).
     plan = make_plan(ReproduceConfig.quick(), BUILD)
-    assert sum(p.meta["cost"] for p in plan.points) < 600.0
+    assert sum(p.meta["cost"] for p in plan.points) < 640.0
 
 
 def test_follow_up_is_the_fixed_rate_scan_of_equal_duration(tmp_path: Path) -> None:

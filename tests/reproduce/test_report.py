@@ -74,6 +74,7 @@ def test_results_md_and_json(tmp_path: Path) -> None:
     b = FigureResult("sim2_4", "edge")
     b.claim("Edge error halved", "ratio 1.14", False, "0.35-0.65")
     b.claim("Something else", "not measured: run failed", None, "")
+    b.tables.append((["c (nm)", "paper | robust"], [["75", "> 40 / 4"], ["600", "2 / 1"]]))
     md, js = write_results([a, b], tmp_path, header={"mode": "quick"})
     text = md.read_text()
     assert "| sim1_1 | All trajectories converge \\| to one | spread 0.1 % | yes |" in text
@@ -83,6 +84,11 @@ def test_results_md_and_json(tmp_path: Path) -> None:
     assert data["figures"]["sim1_1"]["numbers"] == {"spread": 0.001, "nan": None,
                                                     "flags": [True, False]}
     assert data["figures"]["sim2_4"]["claims"][0]["holds"] is False
+    # A figure's table, after its notes; the header of the run stays the header.
+    assert "| c (nm) | paper \\| robust |\n|---|---|\n| 75 | > 40 / 4 |\n| 600 | 2 / 1 |" in text
+    assert data["figures"]["sim2_4"]["tables"] == [
+        {"header": ["c (nm)", "paper | robust"], "rows": [["75", "> 40 / 4"], ["600", "2 / 1"]]}]
+    assert data["header"] == {"mode": "quick"}
 
 
 def test_commands_register_with_their_defaults() -> None:
