@@ -16,8 +16,9 @@ Variables, identical in all three adapters so that they are drop-in replacements
   (no direct feedthrough), so a master reads them before setting this step's inputs;
 - parameters: the fields of the adapter's parameter dataclass. FMI cannot hold some
   values as such: ``p = 0`` stands for ``p = inf``, a negative ``optimiser_start`` for
-  the default ``T_l + 2 pi/omega``, ``rate_max = 0`` for no limit, and
-  ``performance_params`` is a ``"name=value, ..."`` string.
+  the default ``T_l + 2 pi/omega``, ``rate_max = 0`` and ``robust_rate_max = 0`` for no
+  limit, and ``performance_params`` is a ``"name=value, ..."`` string. String fields
+  (``performance``, ``law``, ...) are FMI String parameters.
 
 Parameters are read when initialisation mode is left; a bad value makes
 ``fmi2ExitInitializationMode`` fail with a message naming the parameter. Until then,

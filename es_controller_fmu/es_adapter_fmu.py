@@ -17,6 +17,7 @@ class ExtremumSeekingAdapterFmu(AdapterFmuBase):
     """Extremum-seeking scan-rate adapter as an FMI 2.0 co-simulation slave."""
 
     description = ("Extremum-seeking scan-rate adapter for adaptive AFM scans "
-                   "(Wang et al., Section III): eps, tau from e_z")
+                   "(Wang et al., Section III; law = robust: a Gauss-Newton step): eps, tau "
+                   "from e_z")
     adapter_type = ExtremumSeekingAdapter
     params_type = ExtremumSeekingParams

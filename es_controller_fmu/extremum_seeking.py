@@ -11,6 +11,12 @@ non-uniform ``tau``):
   ``tau = optimiser_start`` (default ``T_l + 2 pi/omega``, the paper's choice);
 - scan progress: ``tau += eps h`` per communication step ``h`` (compensated sum).
 
+That is ``law = "paper"`` (the default). ``law = "robust"`` keeps all of it but the
+optimiser: ``d eps_hat / d tau = kappa d`` with ``d`` the Gauss-Newton step of
+:mod:`es_controller_fmu.robust_law` in place of ``a^2 omega delta eta``, limited to
+``|d ln eps_hat / d tau| <= rho`` (``robust_gain``, ``robust_rate_max``); ``eta`` is then
+that step's gradient ``dq/deps``.
+
 Discretisation (per :meth:`ExtremumSeekingAdapter.step`, inputs sampled at ``t_k``):
 the sample ``e_z(t_k)`` belongs to ``tau_k``; ``L_e``, ``L_s``, ``q`` and ``eta`` are
 evaluated at ``tau_k`` with trapezoidal integration over the actual ``tau`` spacing;

@@ -92,7 +92,8 @@ def test_the_robust_law_settles_on_every_cell_the_paper_law_on_few(native: Path)
                             for c in SLOPES]) for law in ("paper", "robust")}
     robust, paper = grids["robust"], grids["paper"]
     assert np.all(np.isfinite(robust)) and robust.max() <= MOST, robust
-    # Measured: the paper's law settles on 14 of 35 cells (all at c <= 150 or at eps*).
+    # Measured: the paper's law settles on 15 of 35 cells (near starts on gentle slopes,
+    # and at eps* up to c = 300; never from 4 eps*).
     assert np.isfinite(paper).sum() < 0.5 * paper.size, paper
 
 
