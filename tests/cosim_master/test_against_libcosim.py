@@ -1,7 +1,9 @@
 """Every scenario, and so every FMU, in libcosim against our master in its Jacobi mode.
 
 libcosim's fixed-step algorithm reads every output after the step; ``--algorithm jacobi``
-does the same, so the two engines must agree to round-off on the same SSP, unchanged.
+does the same, so the two engines must agree to round-off on the same SSP, unchanged:
+the README says 1e-13 (max |libcosim - ours| over max |ours|, per signal; measured
+3e-14 at most, on the spiral's ``p_x``).
 """
 
 from __future__ import annotations
@@ -40,8 +42,8 @@ def test_libcosim_and_the_jacobi_master_agree(build_dir: Path, tmp_path: Path,
     n = theirs.steps
     assert n == round(STOP / 1e-4)
     # libcosim records t = h ... n h; our rows are t = 0 ... n h.
-    np.testing.assert_allclose(theirs.column("time"), ours["time"][1:n + 1], rtol=1e-12)
+    np.testing.assert_array_equal(theirs.column("time"), ours["time"][1:n + 1])
     for sig in SIGNALS:
         a, b = theirs.column(refs[sig]), ours[sig][1:n + 1]
         scale = max(np.max(np.abs(b)), 1e-12)
-        assert np.max(np.abs(a - b)) <= 1e-9 * scale, (name, sig, np.max(np.abs(a - b)))
+        assert np.max(np.abs(a - b)) <= 1e-13 * scale, (name, sig, np.max(np.abs(a - b)))

@@ -15,8 +15,12 @@ from cosim_master.observers import read_timeseries
 from es_controller_fmu.extremum_seeking import ExtremumSeekingAdapter, scenario_one_es_params
 from plant_models import scenario_one
 from plant_models.closed_loop import ReferenceSimulator
+from tests.claims import assert_printed
+from tests.cosim_master import nan_metric
 
 pytestmark = pytest.mark.fmu
+
+RECORDED = ("time", "tau", "eps", "eps_hat", "e_z", "L_e", "p_x", "p_y", "p_z")
 
 
 def reference(adapter, t_end: float | None = None, record_every: int = 1):
@@ -37,16 +41,19 @@ def relative_rms(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def test_first_seconds_equal_the_reference_simulator(build_dir: Path, tmp_path: Path) -> None:
-    """Same models, same sampled-data order: the master reproduces the reference exactly."""
+    """Same models, same sampled-data order: the master reproduces the reference exactly.
+
+    README (measured results): bit-identical, 0.0 difference over 20 000 steps.
+    """
     rc = main(["run", str(build_dir / "scenario1.ssp"), "--stop-time", "2", "--quiet",
                "--no-images", "--output-dir", str(tmp_path)])
     assert rc == 0
     cols, summary = load_run(tmp_path)
     ref = reference(ExtremumSeekingAdapter(scenario_one_es_params(eps_max=0.2)), t_end=2.0)
     assert summary["ok"] and summary["steps"] == 20000
-    for name in ("tau", "eps", "eps_hat", "e_z", "L_e", "p_x", "p_y", "p_z"):
-        np.testing.assert_allclose(cols[name], ref.column(name), rtol=1e-12, atol=1e-12,
-                                   err_msg=name)
+    assert len(cols["time"]) == ref.data.shape[0] == 20001
+    for name in RECORDED:
+        np.testing.assert_array_equal(cols[name], ref.column(name), err_msg=name)
 
 
 def test_parameter_overrides_reach_every_component(build_dir: Path, tmp_path: Path) -> None:
@@ -72,7 +79,13 @@ def test_unknown_override_is_refused_with_its_name(build_dir: Path, capsys) -> N
 
 def test_a_nan_stops_the_run_with_the_component_variable_and_time_named(
         build_dir: Path, tmp_path: Path) -> None:
-    """A user metric that returns NaN mid-scan: the run stops, says where, keeps its rows."""
+    """A user metric that returns NaN mid-scan: the run stops, says where, keeps its rows.
+
+    The adapter refuses the NaN itself (before the master could see a non-finite output),
+    so no variable is named; the message names the function and the values of the call
+    that returned NaN, and ``t`` is that of the step that made the call.
+    """
+    nan_metric.reset()
     rc = main(["run", str(build_dir / "scenario1.ssp"), "-p",
                "adapter.performance=tests.cosim_master.nan_metric:nan_after_10000_calls",
                "--stop-time", "3", "--quiet", "--no-images", "--output-dir", str(tmp_path)])
@@ -80,13 +93,22 @@ def test_a_nan_stops_the_run_with_the_component_variable_and_time_named(
     cols, summary = load_run(tmp_path)
     assert summary["ok"] is False
     err = summary["error"]
-    assert err["component"] == "adapter"
-    # The master names the non-finite output, unless the adapter refuses the NaN itself.
-    assert err["variable"] in ("eps", "eps_hat", "q", "eta") or (
-        err["variable"] is None and "must be finite" in err["message"])
-    assert 0 < err["t"] < 3 and err["tau"] > 0
-    # Every row before the failing point kept (a failing step's own start row too).
-    assert len(cols["time"]) == summary["steps"] + (err["variable"] is None)
+    assert err["component"] == "adapter" and err["variable"] is None
+    # No call after the one that returned NaN: the run stopped there.
+    assert len(nan_metric.calls) == nan_metric.NAN_FROM_CALL
+    # The adapter tries the function once per configuration with (e_z*, 0.02), then
+    # calls it once per step: the NaN came from step k (0-based), at t = k h.
+    trials = next(i for i, c in enumerate(nan_metric.calls) if c != (4.0, 0.02))
+    assert 1 <= trials <= 3
+    k = nan_metric.NAN_FROM_CALL - trials - 1
+    assert summary["steps"] == k and err["t"] == pytest.approx(k * 1e-4, abs=1e-12)
+    l_e, l_s = nan_metric.calls[-1]
+    assert (f"the performance function 'tests.cosim_master.nan_metric:nan_after_10000_calls'"
+            f" returned q = nan for L_e = {l_e!r} nm, L_s = {l_s!r}") in err["message"]
+    assert err["message"].endswith("it must be finite\")")
+    # Every row before the failing step kept, and the failing step's own start row.
+    assert len(cols["time"]) == k + 1 and cols["time"][-1] == pytest.approx(err["t"])
+    assert err["tau"] == cols["tau"][-1] > 0
     assert np.isfinite(cols["eps"]).all()
 
 
@@ -191,25 +213,61 @@ def test_cosim_info_lists_components_parameters_and_plan(build_dir: Path, capsys
         assert word in text
 
 
+# -- whole scans (slow): the README's Scenario One numbers, at their printed digits ----------
+STARTS = (0.01, 0.02, 0.04)  # Fig. sim1_1's initial eps_hat; 0.02 is the scenario's own
+TAU_END = 0.995  # s: one forward raster scan, (2N - 1) T_l / 2 at N = 100
+OPTIMISER_ON = 0.01 + 2 * math.pi / 210  # tau = T_l + 2 pi / omega (Section III)
+
+
+@pytest.fixture(scope="module")
+def whole_scans(build_dir: Path, tmp_path_factory: pytest.TempPathFactory
+                ) -> dict[float, tuple[dict[str, np.ndarray], dict, Path]]:
+    """``scenario1.ssp`` (pythonfmu FMUs) over the whole scan from each of the three starts.
+
+    The nominal start is recorded at every step (it is compared with the reference step
+    for step); the others every 10 steps, as ``cosim reproduce`` records.
+    """
+    runs = {}
+    for start in STARTS:
+        out = tmp_path_factory.mktemp(f"scan_from_{start}")
+        every = "1" if start == 0.02 else "10"
+        images = [] if start == 0.02 else ["--no-images"]
+        assert main(["run", str(build_dir / "scenario1.ssp"), "-p",
+                     f"adapter.eps_hat0={start}", "--quiet", *images, "--record-every", every,
+                     "--output-dir", str(out)]) == 0
+        cols, summary = load_run(out)
+        runs[start] = (cols, summary, out)
+    return runs
+
+
+def _every_tenth(cols: dict[str, np.ndarray], summary: dict) -> dict[str, np.ndarray]:
+    """The rows ``cosim reproduce`` records (every 10th step) of a run recorded at each."""
+    every = summary["run"]["record_every"]
+    assert every in (1, 10)
+    return cols if every == 10 else {k: v[::10] for k, v in cols.items()}
+
+
 @pytest.mark.slow
-def test_whole_scan_matches_the_reference_within_one_percent(build_dir: Path,
-                                                             tmp_path: Path) -> None:
-    rc = main(["run", str(build_dir / "scenario1.ssp"), "--quiet", "--record-every", "10",
-               "--output-dir", str(tmp_path)])
-    assert rc == 0
-    cols, summary = load_run(tmp_path)
-    ref = reference(ExtremumSeekingAdapter(scenario_one_es_params(eps_max=0.2)),
-                    record_every=10)
-    n = min(len(cols["e_z"]), ref.data.shape[0])
-    assert abs(len(cols["e_z"]) - ref.data.shape[0]) <= 1
-    assert relative_rms(cols["e_z"][:n], ref.column("e_z")[:n]) < 0.01
-    assert relative_rms(cols["eps"][:n], ref.column("eps")[:n]) < 0.01
-    assert summary["scan_duration_s"] == pytest.approx(ref.t_end, rel=1e-6)
+def test_whole_scan_is_bit_identical_to_the_reference(whole_scans: dict) -> None:
+    """README: the master reproduces the monolithic reference bit for bit, the whole scan.
+
+    Every recorded signal at every one of the 653 941 communication points: the
+    Gauss-Seidel order within a step is the reference's (Jacobi gives 5e-4 RMS on e_z).
+    """
+    cols, summary, out = whole_scans[0.02]
+    ref = reference(ExtremumSeekingAdapter(scenario_one_es_params(eps_max=0.2)))
+    assert summary["steps"] == ref.steps == 653_940  # README: 653 940 steps
+    assert len(cols["time"]) == ref.data.shape[0] == 653_941
+    for name in RECORDED:
+        np.testing.assert_array_equal(cols[name], ref.column(name), err_msg=name)
+    assert_printed(summary["scan_duration_s"], "65.4", "Scenario One duration (s)")
+    assert summary["scan_duration_s"] == pytest.approx(ref.t_end, abs=1e-4)
     for name in ("topography.png", "deflection.png", "topography.gsf", "scan_rate.png"):
-        assert (tmp_path / name).stat().st_size > 1000
+        assert (out / name).stat().st_size > 1000
 
 
 def paper_eps_star(tau: np.ndarray, n_lines: int = 100) -> np.ndarray:
+    """Section IV-A: ``e_z* / (A(N, tau) k_Sz omega_l)``, the paper's constants typed in."""
     a_l, t_l, k_sz, e_star = 2.0, 0.01, 2.95e-3, 4.0
     omega_l = 2 * math.pi / t_l
     omega_fr = 2 * math.pi / ((2 * n_lines - 1) * t_l)
@@ -218,38 +276,57 @@ def paper_eps_star(tau: np.ndarray, n_lines: int = 100) -> np.ndarray:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("eps_hat0", [0.01, 0.02, 0.04])
-def test_paper_settings_converge_to_the_optimal_scan_rate(build_dir: Path, tmp_path: Path,
-                                                         eps_hat0: float) -> None:
-    """Fig. sim1_1: from any of the three starts, the second half tracks eps_star(N, tau)."""
-    rc = main(["run", str(build_dir / "scenario1.ssp"), "-p", f"adapter.eps_hat0={eps_hat0}",
-               "--quiet", "--no-images", "--record-every", "10", "--output-dir", str(tmp_path)])
-    assert rc == 0
-    cols, _ = load_run(tmp_path)
-    tau = cols["tau"]
-    second = tau > tau[-1] / 2
-    ratio = cols["eps_hat"][second] / paper_eps_star(tau[second])
-    assert abs(np.mean(ratio) - 1) < 0.05
-    assert abs(np.mean(cols["L_e"][second]) - 4.0) < 0.5
+def test_paper_settings_converge_to_the_optimal_scan_rate(whole_scans: dict) -> None:
+    """Fig. sim1_1, README: mean |eps_hat/eps* - 1| = 1.0 % over the second half from each
+    start, within 5 % from tau = 0.33 s, spread 0.00 %, L_e = 4.08 +- 0.21 nm."""
+    grid = np.linspace(TAU_END / 2, TAU_END, 400)
+    on_grid = []
+    for start in STARTS:
+        cols = _every_tenth(*whole_scans[start][:2])
+        tau = cols["tau"]
+        deviation = cols["eps_hat"] / paper_eps_star(tau) - 1
+        second = (tau >= TAU_END / 2) & (tau <= TAU_END)
+        assert_printed(100 * np.mean(np.abs(deviation[second])), "1.0",
+                       f"sim1_1 mean |eps_hat/eps* - 1| (%) from {start}")
+        # Within 5 % from tau = 0.33 s on: the last sample outside the band is just before.
+        on = tau >= OPTIMISER_ON
+        outside = np.flatnonzero(np.abs(deviation[on]) >= 0.05)
+        settled = tau[on][outside[-1] + 1]
+        assert_printed(settled, "0.33", f"sim1_1 tau within 5 % from, start {start}")
+        on_grid.append(np.interp(grid, tau, cols["eps_hat"]))
+    stack = np.vstack(on_grid)
+    spread = np.max((stack.max(0) - stack.min(0)) / stack.mean(0))
+    assert_printed(100 * spread, "0.00", "sim1_1 spread between the starts (%)")
+    nominal = _every_tenth(*whole_scans[0.02][:2])
+    half = (nominal["tau"] >= TAU_END / 2) & (nominal["tau"] <= TAU_END)
+    assert_printed(np.mean(nominal["L_e"][half]), "4.08", "sim1_1 mean L_e (nm)")
+    assert_printed(np.std(nominal["L_e"][half]), "0.21", "sim1_1 std L_e (nm)")
 
 
 @pytest.mark.slow
-def test_fixed_rate_of_equal_duration_spreads_the_line_error(build_dir: Path,
-                                                             tmp_path: Path) -> None:
-    """Fig. sim1_4: at the same scan duration, a fixed rate gives a far wider L_e spread."""
-    adaptive = tmp_path / "es"
-    assert main(["run", str(build_dir / "scenario1.ssp"), "--quiet", "--no-images",
-                 "--record-every", "10", "--output-dir", str(adaptive)]) == 0
-    es_cols, es_summary = load_run(adaptive)
-    eps_fixed = 0.995 / es_summary["scan_duration_s"]  # tau_end / duration
+def test_fixed_rate_of_equal_duration_spreads_the_line_error(
+        build_dir: Path, tmp_path: Path, whole_scans: dict) -> None:
+    """Fig. sim1_4, README: adaptive 4.08 +- 0.26 nm against fixed 4.01 +- 1.17 nm (range
+    2.27-5.64), 4.4x the spread, both 65.39 s (measured results: more than 3x)."""
+    es_cols, es_summary, _ = whole_scans[0.02]
+    # The paper's rule (and cosim reproduce's, to 6 digits): eps_fixed = tau_end / T.
+    eps_fixed = float(f"{es_summary['run']['tau_end'] / es_summary['scan_duration_s']:.6g}")
     fixed = tmp_path / "fixed"
     assert main(["run", str(build_dir / "scenario1_fixed.ssp"), "-p",
                  f"adapter.eps_fixed={eps_fixed}", "--quiet", "--no-images",
                  "--record-every", "10", "--output-dir", str(fixed)]) == 0
     fx_cols, fx_summary = load_run(fixed)
-    assert fx_summary["scan_duration_s"] == pytest.approx(es_summary["scan_duration_s"],
-                                                          rel=1e-3)
-    # After the first 5 lines (tau > 0.05 s), when the adaptive rate has settled.
-    es_le = es_cols["L_e"][es_cols["tau"] > 0.05]
-    fx_le = fx_cols["L_e"][fx_cols["tau"] > 0.05]
-    assert np.std(fx_le) > 3 * np.std(es_le)
+    for summary in (es_summary, fx_summary):
+        assert_printed(summary["scan_duration_s"], "65.39", "sim1_4 duration (s)")
+    stats = {}
+    for name, cols in (("adaptive", _every_tenth(es_cols, es_summary)), ("fixed", fx_cols)):
+        window = (cols["tau"] >= OPTIMISER_ON) & (cols["tau"] <= TAU_END)
+        stats[name] = cols["L_e"][window]
+    es, fx = stats["adaptive"], stats["fixed"]
+    assert_printed(es.mean(), "4.08", "sim1_4 adaptive mean L_e")
+    assert_printed(es.std(), "0.26", "sim1_4 adaptive std L_e")
+    assert_printed(fx.mean(), "4.01", "sim1_4 fixed mean L_e")
+    assert_printed(fx.std(), "1.17", "sim1_4 fixed std L_e")
+    assert_printed(fx.min(), "2.27", "sim1_4 fixed min L_e")
+    assert_printed(fx.max(), "5.64", "sim1_4 fixed max L_e")
+    assert_printed(fx.std() / es.std(), "4.4", "sim1_4 spread ratio")

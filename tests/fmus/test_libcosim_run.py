@@ -2,9 +2,10 @@
 
 libcosim's fixed-step algorithm is Jacobi-like: the XY controller gets ``r(tau_{k-1})``
 where the reference simulator (and our Gauss-Seidel master) uses ``r(tau_k)``. Two
-truths are compared: the reference simulator itself (the contract: within 1 % RMS) and
-the same loop with that one-step delay (``delayed_reference_run``), which libcosim must
-reproduce to round-off: that is what shows the delay is the *only* difference.
+truths are compared, at the README's digits: the reference simulator itself (relative
+RMS 1.0e-3 on ``e_z``, 7e-7 on ``eps`` over the first five lines) and the same loop with
+that one-step delay (``delayed_reference_run``), which libcosim reproduces to round-off
+(5e-14 relative RMS): that is what shows the delay is the *only* difference.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import pytest
 from es_controller_fmu import scenario_one_es_params
 from fmus.libcosim_run import LibcosimResult, main, run_libcosim
 from fmus.scenarios import ScenarioDef, scenario
+from tests.claims import assert_printed
 from tests.fmus.support import delayed_reference_run, reference_run, relative_rms
 
 pytestmark = [pytest.mark.fmu, pytest.mark.libcosim]
@@ -58,9 +60,10 @@ def test_first_five_lines_agree_with_the_reference_simulator(
     print(f"libcosim {libcosim_run.us_per_step:.0f} us/step over {n} steps; relative RMS "
           "difference to the reference simulator: " +
           ", ".join(f"{k} {v:.2e}" for k, v in errors.items()))
-    assert errors["e_z"] < 0.01 and errors["eps"] < 0.01
-    # The one-step delay of r is visible (it is not zero), and small.
-    assert 1e-5 < errors["p_x"] < 5e-3
+    assert_printed(errors["e_z"], "1.0e-3", "libcosim vs reference, e_z relative RMS")
+    assert_printed(errors["eps"], "7e-7", "libcosim vs reference, eps relative RMS")
+    # The one-step delay of r is visible in the XY loop (it is not zero), and small.
+    assert_printed(errors["p_x"], "1.3e-3", "libcosim vs reference, p_x relative RMS")
 
 
 def test_libcosim_is_the_reference_loop_with_a_one_step_reference_delay(
@@ -71,7 +74,8 @@ def test_libcosim_is_the_reference_loop_with_a_one_step_reference_delay(
     for name, col in COMPARED.items():
         got = libcosim_run.column(col)
         want = delayed[name][1:n + 1]
-        assert np.max(np.abs(got - want)) <= 1e-9 * np.max(np.abs(want)), name
+        assert relative_rms(got, want) <= 5e-14, (name, relative_rms(got, want))
+        assert np.max(np.abs(got - want)) <= 2e-13 * np.max(np.abs(want)), name
 
 
 def test_the_delayed_loop_without_delay_is_the_reference_simulator(

@@ -1,9 +1,14 @@
 """The native C FMUs, driven through fmpy, against their Python FMUs and plant_models.
 
 Every native FMU replays recorded Scenario One and Two signals like its pythonfmu
-counterpart (to 1e-9 relative, also after parameter changes and with variable steps),
-computes the same ``eps_bar`` and ``tau_end``, refuses the same bad parameters at
-initialisation naming them, refuses ``eps >= eps_bar`` at the step, and restores its state.
+counterpart, also after parameter changes and with variable steps, at the README's
+precision: the Z controller and the scan generator bit for bit everywhere, the XY
+controller bit for bit at the shipped gain (one ulp of its partial-fraction weights
+elsewhere: 1e-15 relative), ``eps_bar`` to two ulps, the plant to 1e-14 relative on the
+bent plane and 2e-13 on the gratings and with the unstable ``G_zo`` (libm's ``exp``,
+``sin`` and ``cos`` round differently from numpy's). Each computes the same ``tau_end``,
+refuses the same bad parameters at initialisation naming them, refuses ``eps >= eps_bar``
+at the step, and restores its state.
 """
 
 from __future__ import annotations
@@ -33,6 +38,11 @@ pytestmark = pytest.mark.fmu
 PLANT_OUT = ("p_x", "p_y", "p_z", "e_z", "height", "grad_x", "grad_y")
 XY_IN = ("r_x", "r_y", "p_x", "p_y", "eps")
 STEPS = np.tile([1e-4, 2.5e-4, 5e-5, 1e-4, 3e-4], 400)  # a tau-uniform master's steps
+# The README's agreement of the native FMUs with the pythonfmu ones (max |native - python|
+# over max |python|, per signal): see the module docstring.
+PLANT_BENT_PLANE = 1e-14
+PLANT_GRATING = 2e-13  # also the unstable G_zo, whose growth amplifies round-off
+XY_OFF_DEFAULT = 1e-15
 
 
 @pytest.fixture(scope="module")
@@ -84,8 +94,9 @@ def test_plant_replays_the_recorded_scenario(paths: dict[str, Path],
                            scenario_params(ps)["plant"], inputs, PLANT_OUT, ps.h)
     recorded_out = ("p_x", "p_y", "p_z", "e_z", "height", "grad_x")
     want = np.column_stack([run.column(c) for c in recorded_out])
-    assert max_relative_error(native[:, :6], want) <= 1e-9
-    assert max_relative_error(native, python) <= 1e-9
+    bound = PLANT_BENT_PLANE if ps.sample.__class__.__name__ == "BentPlane" else PLANT_GRATING
+    assert max_relative_error(native[:, :6], want) <= bound
+    assert max_relative_error(native, python) <= bound
     assert np.ptp(native[:, 0]) > 0.01  # the tip moved (the spiral starts at the centre)
 
 
@@ -96,8 +107,8 @@ def test_xy_controller_replays_the_recorded_scenario(
     native, python = _both(paths, "XyControllerNative", "XyControllerFmu", params,
                            {i: run.column(i) for i in XY_IN}, ("u_x", "u_y"), ps.h)
     want = np.column_stack([run.column("u_x"), run.column("u_y")])
-    assert max_relative_error(native, want) <= 1e-9
-    assert max_relative_error(native, python) <= 1e-9
+    np.testing.assert_array_equal(native, want)
+    np.testing.assert_array_equal(native, python)
 
 
 def test_z_controller_replays_the_recorded_scenario(
@@ -106,8 +117,8 @@ def test_z_controller_replays_the_recorded_scenario(
     native, python = _both(paths, "ZControllerNative", "ZControllerFmu",
                            scenario_params(ps)["z_controller"], {"e_z": run.column("e_z")},
                            ("u_z",), ps.h)
-    assert max_relative_error(native[:, 0], run.column("u_z")) <= 1e-9
-    assert max_relative_error(native, python) <= 1e-9
+    np.testing.assert_array_equal(native[:, 0], run.column("u_z"))
+    np.testing.assert_array_equal(native, python)
 
 
 def test_scan_generator_replays_the_recorded_scenario(
@@ -125,7 +136,7 @@ def test_scan_generator_replays_the_recorded_scenario(
     finally:
         fmu.close()
     want = np.column_stack([run.column("r_x"), run.column("r_y")])
-    assert max_relative_error(np.array(r), want) <= 1e-9
+    np.testing.assert_array_equal(np.array(r), want)
     assert lines == [ps.pattern.line_index(t) for t in run.column("tau")]
 
 
@@ -148,7 +159,9 @@ def test_plant_parameters_and_variable_steps(paths: dict[str, Path], params: dic
     n = 100 if params.get("z_fix") == "none" else len(STEPS)
     native, python = _both(paths, "AfmPlantNative", "AfmPlantFmu", params,
                            _plant_drive(n, seed=3), PLANT_OUT, STEPS[:n])
-    assert np.all(np.isfinite(native)) and max_relative_error(native, python) <= 1e-9
+    bound = PLANT_GRATING if params.get("sample") == "grating" or params.get(
+        "z_fix") == "none" else PLANT_BENT_PLANE
+    assert np.all(np.isfinite(native)) and max_relative_error(native, python) <= bound
     assert np.ptp(native[:, 4]) > 0.1  # the sample's height varied under the tip
 
 
@@ -166,7 +179,10 @@ def test_xy_parameters_and_variable_steps(paths: dict[str, Path], params: dict) 
     signals = _xy_signals(len(STEPS), seed=1)
     native, python = _both(paths, "XyControllerNative", "XyControllerFmu", params, signals,
                            ("u_x", "u_y", "eps_bar"), STEPS)
-    assert max_relative_error(native, python) <= 1e-9
+    if "xy_gain" in params or params.get("pattern") == "cycloid":
+        assert max_relative_error(native, python) <= XY_OFF_DEFAULT
+    else:
+        np.testing.assert_array_equal(native, python)
     assert np.ptp(native[:, 0]) > 0.0
 
 
@@ -177,7 +193,7 @@ def test_z_parameters_and_variable_steps(paths: dict[str, Path], params: dict) -
     e_z = 4.0 * np.random.default_rng(7).standard_normal(len(STEPS))
     native, python = _both(paths, "ZControllerNative", "ZControllerFmu", params, {"e_z": e_z},
                            ("u_z",), STEPS)
-    assert max_relative_error(native, python) <= 1e-9
+    np.testing.assert_array_equal(native, python)
     assert np.ptp(native) > 0.0
 
 
@@ -199,7 +215,7 @@ def test_scan_generator_every_pattern(paths: dict[str, Path], name: str) -> None
     finally:
         fmu.close()
     rx, ry = pattern.reference(taus)
-    assert max_relative_error(np.array(r), np.column_stack([rx, ry])) <= 1e-9
+    np.testing.assert_array_equal(np.array(r), np.column_stack([rx, ry]))
     assert lines == [pattern.line_index(t) for t in taus.tolist()]
     assert done == [pattern.scan_done(t, scans=2) for t in taus.tolist()]
     assert any(done) and not all(done)
@@ -229,7 +245,10 @@ def test_eps_bar_is_the_stability_limit_of_plant_models(paths: dict[str, Path], 
         want = xy_stability_limit(spec, gain=params.get("xy_gain", 667.0),
                                   coefficients=params.get("coefficients", "published"),
                                   h=params.get("sample_period", 1e-4)).eps_bar
-    assert math.isfinite(want) and abs(eps_bar - want) <= 1e-9 * want, (eps_bar, want)
+    # The same eigenvalue method in C and in LAPACK: to two ulps (equal but for N = 20).
+    assert math.isfinite(want) and abs(eps_bar - want) <= 2 * np.spacing(want), (eps_bar, want)
+    if params.get("n_lines") != 20:
+        assert eps_bar == want
 
 
 # -- refusals ------------------------------------------------------------------------------

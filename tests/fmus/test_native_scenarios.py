@@ -2,9 +2,10 @@
 
 ``scenario1_native.ssp`` swaps the four plant-side FMUs and the ES adapter for their
 native C builds (the fixed-rate adapter too; Ren stays pythonfmu): through ``cosim run``
-it must reproduce ``scenario1.ssp`` to 1e-9 (``e_z`` and ``eps`` to 1e-12 relative RMS),
-with a fixed and with a tau-uniform (variable) step, and in libcosim it must agree with
-our master's Jacobi mode as the Python scenario does.
+it must reproduce ``scenario1.ssp`` at the README's precision (max |native - python| over
+max |python|, per signal): 3e-14 over 3 s, with a fixed and with a tau-uniform (variable)
+step, 1e-12 for ``scenario2`` over the grating's edges, 2e-11 over the whole scan; and in
+libcosim it must agree with our master's Jacobi mode to 1e-13, as the Python scenario does.
 """
 
 from __future__ import annotations
@@ -53,26 +54,30 @@ def test_the_native_scenarios_use_the_native_adapters_but_ren(native_built: Path
     assert adapter in fmus and "AfmPlantNative" in fmus, fmus
 
 
-@pytest.mark.parametrize(("name", "options"), [
-    ("scenario1", {"stop_time": 3.0}),
-    # A fast start takes the spiral out to the grating's edges (x = +/-0.75 um) in 2 s.
-    ("scenario2", {"stop_time": 2.0, "overrides": ["adapter.eps_hat0=0.15"]}),
+def _max_relative(got: np.ndarray, want: np.ndarray) -> float:
+    return float(np.max(np.abs(got - want)) / max(np.max(np.abs(want)), 1e-300))
+
+
+@pytest.mark.parametrize(("name", "options", "bound"), [
+    ("scenario1", {"stop_time": 3.0}, 3e-14),
+    # A fast start takes the spiral out to the grating's edges (x = +/-0.75 um) in 2 s:
+    # the plant's grating differs more (libm's exp), and the steep edges amplify it.
+    ("scenario2", {"stop_time": 2.0, "overrides": ["adapter.eps_hat0=0.15"]}, 1e-12),
     # eps_min 0.01: the longest step (2e-6 / eps_min = 0.2 ms) keeps the XY loops stable.
     ("scenario1", {"stop_time": 1.0, "tau_step": 2e-6,
-                   "overrides": ["adapter.eps_min=0.01", "adapter.eps_max=0.1"]}),
+                   "overrides": ["adapter.eps_min=0.01", "adapter.eps_max=0.1"]}, 3e-14),
 ], ids=["scenario1-3s", "scenario2-2s", "scenario1-tau-uniform"])
 def test_the_native_scenario_reproduces_the_python_one(native_built: Path, tmp_path: Path,
-                                                       name: str, options: dict) -> None:
+                                                       name: str, options: dict,
+                                                       bound: float) -> None:
     python = _run(native_built / f"{name}.ssp", tmp_path / "python", **options)
     native = _run(native_built / f"{name}_native.ssp", tmp_path / "native", **options)
     assert python.keys() == native.keys()
     assert len(python["time"]) == len(native["time"]) > 9000
+    np.testing.assert_array_equal(native["time"], python["time"])
     for column, want in python.items():
-        scale = max(np.max(np.abs(want)), 1e-300)
-        assert np.max(np.abs(native[column] - want)) <= 1e-9 * scale, column
-    # The plant's 3e-14 round-off differences are all that reach the adapter.
-    assert relative_rms(native["e_z"], python["e_z"]) <= 1e-12
-    assert relative_rms(native["eps"], python["eps"]) <= 1e-12
+        assert _max_relative(native[column], want) <= bound, (column, _max_relative(
+            native[column], want))
     if "tau_step" in options:  # the steps did vary
         assert np.ptp(np.diff(python["time"])) > 1e-6
     assert np.ptp(native["p_x"]) > 1.0 and np.ptp(native["e_z"]) > 0.5  # the tip scanned
@@ -93,8 +98,7 @@ def test_libcosim_runs_the_native_scenario_as_our_jacobi_master(native_built: Pa
     assert n == 2000
     for signal, ref in refs.items():
         a, b = theirs.column(ref), ours[signal][1:n + 1]
-        scale = max(np.max(np.abs(b)), 1e-12)
-        assert np.max(np.abs(a - b)) <= 1e-9 * scale, signal
+        assert _max_relative(a, b) <= 1e-13, (signal, _max_relative(a, b))
 
 
 @pytest.mark.slow
@@ -105,7 +109,7 @@ def test_the_whole_native_scan_reproduces_the_python_one(native_built: Path,
     native = _run(native_built / "scenario1_native.ssp", tmp_path / "native", record_every=10)
     assert len(python["time"]) == len(native["time"]) > 60_000
     for column, want in python.items():
-        scale = max(np.max(np.abs(want)), 1e-300)
-        assert np.max(np.abs(native[column] - want)) <= 1e-9 * scale, column
+        assert _max_relative(native[column], want) <= 2e-11, (column, _max_relative(
+            native[column], want))
     print("whole scan, relative RMS native vs python: " + ", ".join(
         f"{c} {relative_rms(native[c], python[c]):.1e}" for c in ("e_z", "eps", "tau")))
