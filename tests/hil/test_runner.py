@@ -23,12 +23,13 @@ import pytest
 from cosim_master.cli import main
 from cosim_master.errors import ComponentError
 from cosim_master.hil import runner as runner_module
-from cosim_master.hil.bench import machine_stalls
 from cosim_master.hil.daq_component import DeadlinePolicy
 from cosim_master.hil.loops import HilLoops
-from cosim_master.hil.runner import HilOptions, run_hil
+from cosim_master.hil.runner import HilOptions, HilResult, run_hil
 from cosim_master.hil.sim import SimDaq, SimOptions
 from cosim_master.observers import read_timeseries
+from tests.claims import assert_printed
+from tests.hil.machine import OtherLoad
 
 E_Z_STAR = 4.0  # nm, Scenario One's set point
 # Tests about something other than real time do not let a loaded machine decide: no rate
@@ -81,64 +82,173 @@ def _when_steps(made: list[SimDaq], steps: int, action: Any) -> threading.Thread
     return thread
 
 
-def test_ideal_virtual_daq_reproduces_cosim_run(scenario1: Path, tmp_path: Path) -> None:
-    """No noise, no quantisation, no latency: the same numbers as ``cosim run``."""
-    stop = "2.0"  # four lines at the start rate eps = 0.02
-    assert main(["run", str(scenario1), "--stop-time", stop, "--no-images", "--quiet",
-                 "--output-dir", str(tmp_path / "run")]) == 0
+@pytest.fixture(scope="module")
+def cosim_run_10s(build_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``cosim run`` of Scenario One for 10 s: what the HIL runs are compared with."""
+    out = tmp_path_factory.mktemp("run10")
+    assert main(["run", str(build_dir / "scenario1.ssp"), "--stop-time", "10", "--no-images",
+                 "--quiet", "--output-dir", str(out)]) == 0
+    return out
+
+
+def test_ideal_virtual_daq_reproduces_cosim_run(scenario1: Path, cosim_run_10s: Path,
+                                                tmp_path: Path) -> None:
+    """No noise, no quantisation, no latency: the same numbers as ``cosim run``.
+
+    README: over 10 s, 6e-16 relative RMS on ``e_z`` (the DAQ scaling ``(v - o)/s * s + o``
+    rounds to an ulp) and exactly on ``eps``; the mean ``L_e`` after 8 s is 4.25 nm.
+    """
     # --deadline inf: a stall of this shared VM must not hold a command (that is tested
     # separately); everything else is the real-time path: process, pacing, DAQ scaling.
-    assert main(["hil", str(scenario1), "--stop-time", stop, "--no-images", "--quiet",
+    assert main(["hil", str(scenario1), "--stop-time", "10", "--no-images", "--quiet",
                  "--deadline", "inf", "--output-dir", str(tmp_path / "hil"),
                  *RELAXED_ARGS]) == 0
-    ref = _columns(tmp_path / "run")
+    ref = _columns(cosim_run_10s)
     hil = _columns(tmp_path / "hil")
-    assert len(hil["time"]) == len(ref["time"]) == 20001
+    assert len(hil["time"]) == len(ref["time"]) == 100001
     np.testing.assert_array_equal(hil["time"], ref["time"])
-    for name in ("e_z", "eps"):
-        # The same arithmetic: agreement to rounding (a one-sample shift of eps: 1.7e-5).
-        assert _rms_rel(hil[name], ref[name]) < 1e-12, name
+    for name in ("eps", "eps_hat", "tau", "p_x", "p_y"):
+        np.testing.assert_array_equal(hil[name], ref[name], err_msg=name)
+    assert_printed(_rms_rel(hil["e_z"], ref["e_z"]), "6e-16", "ideal HIL e_z relative RMS")
+    assert_printed(ref["L_e"][ref["time"] >= 8.0].mean(), "4.25", "cosim run mean L_e, t >= 8 s")
     summary = json.loads((tmp_path / "hil" / "summary.json").read_text())
-    assert summary["ok"] and summary["steps"] == 20000
-    assert summary["timing"]["paced_steps"] == 20001
+    assert summary["ok"] and summary["steps"] == 100000
+    assert summary["timing"]["paced_steps"] == 100001
     assert summary["daq"]["safe_state"]["reached"]
     assert summary["daq"]["plant"] == "plant FMU AfmPlantFmu.fmu"
 
 
+# The README's impaired run: 16-bit DAQ, sensor noise (0.5 mV at every terminal, 0.05 nm
+# more on e_z) and one sample of latency; seed 0 (the command line's default).
+BITS, NOISE_VOLTS, NOISE_E_Z, LATENCY, SEED = 16, 5e-4, 0.05, 1, 0
+COMMANDS = ("xy_controller.u_x", "xy_controller.u_y", "z_controller.u_z")
+
+
 @pytest.fixture(scope="module")
-def realistic_run(build_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Any:
-    """10 s at 10 kHz with 16-bit DAQ, sensor noise and one sample of latency."""
+def realistic(build_dir: Path, tmp_path_factory: pytest.TempPathFactory
+              ) -> tuple[HilResult, OtherLoad]:
+    """10 s at 10 kHz with 16-bit DAQ, sensor noise and one sample of latency.
+
+    ``deadline = inf``: no command is held back by a stall of this machine, so what the
+    plant saw is the recorded commands, converted and delayed, and can be replayed.
+    """
     out = tmp_path_factory.mktemp("realistic")
     options = HilOptions(
-        sim=SimOptions(bits=16, noise_volts=5e-4, noise={"e_z": 0.05}, latency=1, seed=4,
-                       watchdog=0.0),
-        stop_time=10.0, output_dir=out, images=False, quiet=True, **RELAXED)
-    return run_hil(build_dir / "scenario1.ssp", options)
+        sim=SimOptions(bits=BITS, noise_volts=NOISE_VOLTS, noise={"e_z": NOISE_E_Z},
+                       latency=LATENCY, seed=SEED, watchdog=0.0, deadline=math.inf),
+        stop_time=10.0, output_dir=out, images=False, quiet=True, record=COMMANDS,
+        **RELAXED)
+    with OtherLoad() as load:  # how idle the machine was but for this run
+        result = run_hil(build_dir / "scenario1.ssp", options)
+    return result, load
+
+
+@pytest.fixture(scope="module")
+def realistic_run(realistic: tuple[HilResult, OtherLoad]) -> HilResult:
+    """The result of :func:`realistic`."""
+    return realistic[0]
+
+
+def _converted(spec: Any, values: np.ndarray, bits: int) -> np.ndarray:
+    """What a ``bits`` converter of ``spec`` makes of ``values`` (signal units): the
+    textbook DAC/ADC, typed in: volts, saturated, rounded to the nearest code."""
+    lsb = (spec.high - spec.low) / 2.0**bits
+    volts = np.clip((values - spec.offset) / spec.scale, spec.low, spec.high)
+    codes = np.minimum(np.round((volts - spec.low) / lsb), 2.0**bits - 1)
+    return spec.scale * (spec.low + codes * lsb) + spec.offset
+
+
+def _plant_replay(ssp: Path, cmap: Any, commands: dict[str, np.ndarray], latency: int,
+                  n: int) -> dict[str, np.ndarray]:
+    """The scenario's plant FMU driven (through fmpy) by the recorded commands, as the DAQ
+    outputs them: converted, and ``latency`` samples late. Its true outputs at t_0 .. t_n."""
+    from cosim_master.ssp_loader import load
+    from tests.fmus.support import FmuInstance
+
+    plant = load(ssp).component("plant")
+    fmu = FmuInstance(plant.source, {k: v.value for k, v in plant.parameters.items()})
+    try:
+        inputs = {}
+        for name, values in commands.items():
+            spec = cmap[name]
+            dac = _converted(spec, values[:n], BITS)
+            initial = _converted(spec, np.array([spec.initial]), BITS)
+            inputs[name] = np.concatenate([np.repeat(initial, latency), dac])[:n]
+        outputs = tuple(c.signal for c in cmap.inputs)
+        rows = fmu.replay(inputs, outputs, 1e-4)  # the outputs at t_0 .. t_{n-1}
+        last = [fmu.slave.getReal(fmu.vrs(o))[0] for o in outputs]
+    finally:
+        fmu.close()
+    rows = np.vstack([rows, last])
+    return {o: rows[:, i] for i, o in enumerate(outputs)}
+
+
+def test_noise_quantisation_and_latency_have_their_effect(realistic_run: Any,
+                                                          scenario1: Path) -> None:
+    """Checked by effect, not by the settings echoed back.
+
+    The plant FMU, replayed with the recorded commands through a 16-bit DAC one sample
+    late, gives the true outputs the virtual DAQ sampled: every sample is on the ADC's
+    code grid, the residual (sample - truth) has the RMS of the noise and the rounding
+    together and no mean, and a replay without the latency (or with two samples) is off
+    by far more than the noise.
+    """
+    from cosim_master.hil.channels import default_channel_map
+
+    assert realistic_run.status.ok, realistic_run.status.reason
+    data = _columns(realistic_run.output_dir)
+    cmap = default_channel_map()
+    n = 20000  # 2 s: the residual's RMS known to 0.5 %
+    commands = {name.rpartition(".")[2]: data[name] for name in COMMANDS}
+    truth = {lat: _plant_replay(scenario1, cmap, commands, lat, n) for lat in (0, 1, 2)}
+    for name in ("p_x", "p_y", "p_z", "e_z"):
+        spec = cmap[name]
+        measured = data[name][:n + 1]
+        # On the grid: every sample is one of the 2^16 codes of the +-10 V range.
+        np.testing.assert_array_equal(measured, _converted(spec, measured, BITS), name)
+        lsb = abs(spec.scale) * (spec.high - spec.low) / 2.0**BITS  # in signal units
+        sigma = math.hypot(NOISE_VOLTS * abs(spec.scale),
+                           NOISE_E_Z if name == "e_z" else 0.0)
+        expected = math.sqrt(sigma**2 + lsb**2 / 12)  # noise + uniform rounding
+        residual = measured - truth[LATENCY][name]
+        rms = float(np.sqrt(np.mean(residual**2)))
+        assert rms == pytest.approx(expected, rel=0.03), (name, rms, expected)
+        assert abs(residual.mean()) < 4 * expected / math.sqrt(n), name
+        assert np.max(np.abs(residual)) < 6 * expected, name  # Gaussian tails, no outliers
+        # One sample of latency, not zero, not two: a shift by one sample moves the
+        # positions by 10 times the noise, e_z (regulated to a few nm) by twice.
+        factor = 1.5 if name == "e_z" else 3.0
+        for other in (0, 2):
+            off = float(np.sqrt(np.mean((measured - truth[other][name])**2)))
+            assert off > factor * expected, (name, other, off, expected)
+    # Independent noise per channel: the residuals of p_x and e_z do not correlate.
+    r_x = data["p_x"][:n + 1] - truth[LATENCY]["p_x"]
+    r_z = data["e_z"][:n + 1] - truth[LATENCY]["e_z"]
+    assert abs(np.corrcoef(r_x, r_z)[0, 1]) < 4 / math.sqrt(n)
 
 
 def test_with_noise_quantisation_and_latency_it_still_converges(realistic_run: Any) -> None:
+    """README: the mean ``L_e`` after 8 s is 4.25 nm, as ``cosim run`` (set point 4)."""
     assert realistic_run.status.ok, realistic_run.status.reason
     data = _columns(realistic_run.output_dir)
-    window = data["time"] >= 8.0  # the ES adapter settles after about 6 s (reference run)
-    l_e = data["L_e"][window]
-    assert abs(l_e.mean() - E_Z_STAR) < 1.0, l_e.mean()
-    assert np.all(np.isfinite(l_e)) and l_e.max() < 2 * E_Z_STAR
-    daq = realistic_run.report["daq"]
-    assert daq["quantisation_bits"] == 16 and daq["latency_samples"] == 1
-    assert daq["process"]["lsb_volts"]["e_z"] == 20.0 / 2**16
-    assert not daq["process"]["saturated"]
+    l_e = data["L_e"][data["time"] >= 8.0]  # the ES adapter settles after about 6 s
+    assert np.all(np.isfinite(l_e))
+    assert_printed(l_e.mean(), "4.25", "impaired HIL mean L_e, t >= 8 s")
+    assert not realistic_run.report["daq"]["process"]["saturated"]
 
 
 def test_10_khz_pace_is_reported_by_the_run_and_checked_against_its_own_record(
-        realistic_run: Any, build_dir: Path, tmp_path: Path,
-        record_property: Any) -> None:
-    """The run's own timing, checked against the per-step lateness it recorded.
+        realistic: tuple[HilResult, OtherLoad], record_property: Any) -> None:
+    """The run's own timing, checked against the per-step lateness it recorded; then the
+    README's claim: on an otherwise idle machine the virtual DAQ holds 10 kHz (at most
+    1 % of the steps late, p99 lateness within one period).
 
-    Then: 10 kHz held, or the highest rate held found by halving it (3 s runs). On a
-    machine that itself loses more than 5 % of the wall time to stalls (measured here
-    with a spinning loop: a loaded 2-core VM loses 10 % in stalls of up to 100 ms), no
-    rate can be held, and the test says so and skips that part instead of failing.
+    No lower rate is tried instead. "Otherwise idle" is measured over the run itself
+    (:class:`~tests.hil.machine.OtherLoad`): when other processes or the hypervisor took
+    more than 10 % of a core, the machine cannot answer and the claim is skipped with the
+    measured numbers; when they did not, 10 kHz must have been held.
     """
+    realistic_run, load = realistic
     timing = realistic_run.report["timing"]
     data = _columns(realistic_run.output_dir)
     lateness = data["plant.lateness"]
@@ -152,39 +262,20 @@ def test_10_khz_pace_is_reported_by_the_run_and_checked_against_its_own_record(
     assert timing["late_steps"] == int(np.count_nonzero(lateness[grace:] > 1e-4))
     # The achieved rate is steps over the paced wall time, which the run's wall time bounds.
     assert timing["achieved_rate_hz"] >= 1e5 / realistic_run.status.wall_time_s
-    results = {"10000": _pace(timing)}
-    held, rate, factor = _held(timing), 1e4, 1.0
-    while not held and factor > 0.2:
-        factor /= 2
-        rate = 1e4 * factor
-        run = run_hil(build_dir / "scenario1.ssp", HilOptions(
-            sim=SimOptions(real_time_factor=factor, watchdog=0.0),
-            loops=HilLoops(hardware_closes_z=True),
-            stop_time=3.0 * factor, output_dir=tmp_path / f"rate{rate:.0f}", images=False,
-            quiet=True, **RELAXED))
-        held = _held(run.report["timing"])
-        results[f"{rate:.0f}"] = _pace(run.report["timing"])
+    results = {"10000": _pace(timing), "machine": load.describe()}
     record_property("hil_pace", json.dumps(results))
-    print(f"\nHIL pace per rate (Hz): {json.dumps(results)}")
-    if not held:
-        # The run itself keeps two processes spinning (master and virtual DAQ): a load
-        # above the core count plus one means other work competed for the cores.
-        load = os.getloadavg()[0]
-        if load > (os.cpu_count() or 1) + 1.0:
-            pytest.skip(f"load average {load:.1f} on {os.cpu_count()} cores: other work "
-                        f"competes with the paced run; measured: {json.dumps(results)}")
-        stalls = machine_stalls(1.0)
-        if stalls["fraction"] > 0.05:
-            pytest.skip(f"this machine loses {100 * stalls['fraction']:.0f} % of the wall time "
-                        f"to stalls (longest {1e3 * stalls['max_s']:.0f} ms): no rate can be "
-                        f"held here; measured: {json.dumps(results)}")
-    assert held, f"not even {rate:.0f} Hz was held: {results}"
-    print(f"highest rate held: {rate:.0f} Hz")
+    print(f"\nHIL pace at 10 kHz: {json.dumps(results)}")
+    if not load.idle_but_for_us():
+        pytest.skip(f"other work took {load.other_cores:.2f} cores and the hypervisor "
+                    f"{load.steal_cores:.2f} during the paced run: the machine was not "
+                    f"otherwise idle; measured: {json.dumps(results)}")
+    assert _held(timing), f"10 kHz not held on an otherwise idle machine: {results}"
 
 
 def _held(timing: dict[str, Any]) -> bool:
-    """At most 1 % of the steps started late (p99 lateness within one period)."""
-    return timing["late_steps"] <= 0.01 * timing["paced_steps"]
+    """At most 1 % of the steps started late, and the p99 lateness within one period."""
+    return (timing["late_steps"] <= 0.01 * timing["paced_steps"]
+            and timing["lateness_s"]["p99"] <= timing["period_s"])
 
 
 def _pace(timing: dict[str, Any]) -> dict[str, Any]:
@@ -378,10 +469,24 @@ def test_help_lists_the_hil_options(capsys: Any) -> None:
 
 @pytest.mark.slow
 def test_rate_sweep_reports_what_each_rate_achieved(build_dir: Path) -> None:
-    """``python -m cosim_master.hil.bench``'s sweep: 10 s of wall time per rate."""
+    """``python -m cosim_master.hil.bench``'s sweep: 10 s of wall time per rate.
+
+    Its accounting holds whatever the load; on a machine otherwise idle during the sweep
+    (measured, see :class:`~tests.hil.machine.OtherLoad`) every rate up to 10 kHz is held
+    (README: the virtual DAQ holds 10 kHz), else that part is skipped with the numbers.
+    """
+    from cosim_master.errors import ScenarioError
     from cosim_master.hil.bench import rate_sweep
 
-    rows = rate_sweep(build_dir / "scenario1.ssp", [10000, 5000, 2500, 1000], seconds=10)
+    rows: list[dict[str, Any]] = []
+    refused = None
+    with OtherLoad() as load:
+        for rate in (10000, 5000, 2500, 1000):
+            try:
+                rows += rate_sweep(build_dir / "scenario1.ssp", [rate], seconds=10)
+            except ScenarioError as exc:  # the rate check refused it before the first step
+                refused = f"{rate} Hz refused: {exc}"
+                break
     print("\n" + "\n".join(json.dumps(r) for r in rows))
     for row in rows:
         period = 1.0 / row["rate_hz"]
@@ -392,3 +497,11 @@ def test_rate_sweep_reports_what_each_rate_achieved(build_dir: Path) -> None:
         span = (row["paced_steps"] - 1) / row["achieved_hz"]
         scheduled = (row["paced_steps"] - 1 + row["skipped_periods"]) * period
         assert scheduled - 1e-6 <= span <= scheduled + 1e-6 * row["lateness_max_us"] + 1e-6
+    held = {row["rate_hz"]: row["late_fraction"] <= 0.01 and
+            row["lateness_p99_us"] <= 1e6 * (1.0 / row["rate_hz"]) for row in rows}
+    if refused is None and all(held.values()):
+        return
+    numbers = json.dumps({"rows": rows, "refused": refused, "machine": load.describe()})
+    if not load.idle_but_for_us():
+        pytest.skip(f"the machine was not otherwise idle during the sweep: {numbers}")
+    raise AssertionError(f"a rate up to 10 kHz was not held on an idle machine: {numbers}")
