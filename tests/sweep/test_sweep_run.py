@@ -10,12 +10,15 @@ import textwrap
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import cosim_master.sweep as sweep_package
+from cosim_master.observers import read_timeseries
 from cosim_master.sweep import add_sweep_command, load_spec, run_sweep, spec_from_mapping
 from cosim_master.sweep.spec import SweepSpecError
 from cosim_master.sweep.sweep import check_spec
+from es_controller_fmu.extremum_seeking import ExtremumSeekingAdapter, scenario_one_es_params
 
 pytestmark = pytest.mark.fmu
 
@@ -72,16 +75,28 @@ def test_sweep_runs_on_two_workers_then_skips_everything(spec_file: Path, tmp_pa
     assert len(rows) == 10
     by_status = {s: [r for r in rows if r["status"] == s] for s in ("ok", "failed")}
     assert len(by_status["ok"]) == 8 and len(by_status["failed"]) == 2
+    assert len({(r["adapter.eps_hat0"], r["adapter.e_z_star"]) for r in rows}) == 10
     for row in by_status["ok"]:
-        # Each point really ran its own overrides: 500 steps of 1e-4 s, eps near eps_hat0.
+        # Each row is its own point's run: 500 steps of 1e-4 s, ...
         assert row["reason"] == "stop time reached" and int(row["steps"]) == 500
         assert float(row["t_end"]) == pytest.approx(0.05)
-        assert float(row["statistics.eps.scan.mean"]) == pytest.approx(
-            float(row["adapter.eps_hat0"]), rel=0.2)
-        point = json.loads((Path(row["folder"]) / "point.json").read_text())
+        folder = Path(row["folder"])
+        point = json.loads((folder / "point.json").read_text())
         assert point["key"] == row["key"] and point["status"] == "ok"
         assert f"adapter.e_z_star={row['adapter.e_z_star']}" in point["overrides"]
-        assert (Path(row["folder"]) / "timeseries.npy").exists()
+        # ... the adapter in that folder's run had the row's parameters (read back from
+        # the FMU into summary.json), ...
+        summary = json.loads((folder / "summary.json").read_text())
+        assert summary["extra"]["adapter.eps_hat0"] == float(row["adapter.eps_hat0"])
+        assert summary["extra"]["adapter.e_z_star"] == float(row["adapter.e_z_star"])
+        # ... its eps is the one the adapter computes from the row's eps_hat0 (before the
+        # optimiser starts, at tau = T_l + 2 pi / omega, eps = eps_hat0 + a sin(omega tau)
+        # whatever e_z), and the table's mean is the folder's.
+        names, _, data = read_timeseries(folder)
+        eps = data[:, names.index("eps")]
+        np.testing.assert_allclose(eps, _adapter_eps(float(row["adapter.eps_hat0"]),
+                                                     len(eps), every=50), rtol=1e-12)
+        assert float(row["statistics.eps.scan.mean"]) == pytest.approx(eps.mean(), rel=1e-12)
     for row in by_status["failed"]:
         assert row["adapter.eps_hat0"] == "0.05" and "eps_hat0" in row["error"]
     pids = {json.loads((Path(r["folder"]) / "point.json").read_text())["pid"]
@@ -98,6 +113,17 @@ def test_sweep_runs_on_two_workers_then_skips_everything(spec_file: Path, tmp_pa
     retried = run_sweep(load_spec(spec_file), out, workers=2, retry_failed=True)
     assert (retried.ran, retried.skipped) == (2, 8)
     assert sorted(r.status for _, r in retried.results).count("failed") == 2
+
+
+def _adapter_eps(eps_hat0: float, rows: int, every: int) -> np.ndarray:
+    """``eps`` of the ES adapter core at steps 0, ``every``, ... with the SPEC's settings."""
+    core = ExtremumSeekingAdapter(scenario_one_es_params(eps_hat0=eps_hat0, eps_max=0.019))
+    out = np.empty(rows)
+    for k in range(rows * every):
+        if k % every == 0:
+            out[k // every] = core.eps
+        core.step(1e-4, 0.0)
+    return out
 
 
 def test_misspelt_parameter_stops_the_sweep_before_any_scan(build_dir: Path,
