@@ -48,9 +48,11 @@ from .pacing import ExternalClockPacer, WallClockPacer
 
 __all__ = ["NidaqDriver", "import_nidaqmx"]
 
-# DAQmx's own name for the late-sample warning, for messages.
-_LATE_WARNINGS = {209802: "missed one or more sample clocks",
-                  209803: "read/write too late for the current sample clock"}
+# The wait's late-sample warning (nidaqmx.error_codes.DAQmxWarnings
+# .WAIT_FOR_NEXT_SAMP_CLK_DETECTED_MISSED_SAMP_CLK). 209803 is not one: it is
+# OUTPUT_DATA_TRANSFER_CONDITION_NOT_SUPPORTED; a late read or write (209800, 209801)
+# reaches the user as nidaqmx's DaqWarning; misses are counted from the wait alone.
+_LATE_WARNINGS = {209802: "missed one or more sample clocks"}
 
 
 def import_nidaqmx() -> Any:

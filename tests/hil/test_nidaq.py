@@ -102,21 +102,124 @@ def test_a_step_waits_for_the_clock_reads_and_writes_in_signal_units(fake_ni, cm
     # whose sample clock it waits for, the watchdog first of all.
     starts = [a[0] for n, a in interp.calls if n == "start_task"]
     assert starts == ["handle3", "handle2", "handle1"]
-    interp.sample = np.array([1.0, -2.0, 30.0, 4.0])
     cfun.late = [False, True, True, False]
     out = np.zeros(4)
-    runs = []
+    runs, read, volts_out = [], [], []
     for k in range(4):
+        # Voltages at the four input terminals; the channel map's scales (um/V, nm/V)
+        # make them p_x, p_y, p_z, e_z: signal = scale * volts (+ offset 0).
+        interp.terminal_volts.update({"dev1/ai0": 2.0 + k, "dev1/ai1": -4.0,
+                                      "dev1/ai2": 1.2, "dev1/ai3": 0.04 * k})
         driver.pacer(k)
         driver.read(out)
+        read.append(out.copy())
         driver.write(np.array([0.5 * k, -0.25 * k]))
+        volts_out.append([interp.output_volts[c] for c in ("dev1/ao0", "dev1/ao1", "dev1/ao2")])
         runs.append(driver.consecutive_misses)
-    np.testing.assert_array_equal(out, [1.0, -2.0, 30.0, 4.0])
+    np.testing.assert_allclose(read, [[0.5 * (2.0 + k), -2.0, 30.0, 4.0 * k] for k in range(4)],
+                               rtol=1e-15)
     assert driver.deadline_misses == 2 and runs == [0, 1, 2, 0]
     waits = [args for n, args in cfun.calls if n == "DAQmxWaitForNextSampleClock"]
     assert len(waits) == 4 and waits[0][1].value == 1.0  # timeout in s
-    # The constant retract line rides along with every write.
-    np.testing.assert_array_equal(interp.named("write_analog_f64")[-1][-1], [1.5, -0.75, 0.0])
+    assert all(w[0] == "handle1" for w in waits)  # on the AI task's clock
+    # At the terminals: u_x, u_y at 1 V/V; the constant retract line 0 V with every write.
+    np.testing.assert_array_equal(volts_out, [[0.5 * k, -0.25 * k, 0.0] for k in range(4)])
+
+
+def test_late_and_failed_waits(fake_ni, cmap) -> None:
+    """The wait's late-sample warning (209802, with isLate clear) is a miss; another warning
+    (209803: an output data transfer condition not supported) is not; an error (-209803:
+    three or more sample clocks missed) ends the step."""
+    _, cfun = fake_ni
+    driver = NidaqDriver(cmap, H)
+    driver.open()
+    driver.start()
+    cfun.codes["DAQmxWaitForNextSampleClock"] = [0, 209802, 0, 209803, -209803]
+    runs = []
+    for k in range(4):
+        driver.pacer(k)
+        runs.append(driver.consecutive_misses)
+    assert runs == [0, 1, 0, 0] and driver.deadline_misses == 1
+    with pytest.raises(DaqError, match=r"DAQmxWaitForNextSampleClock failed with error -209803"):
+        driver.pacer(4)
+
+
+def test_warnings_and_errors_of_reads_and_writes(fake_ni, cmap) -> None:
+    """A late read or write (NI-DAQmx warnings 209800, 209801 once late errors are
+    warnings) still delivers its sample and is shown as nidaqmx's DaqWarning; the miss is
+    the wait's to count. An error status ends the step with a DaqError naming it."""
+    from nidaqmx.errors import DaqWarning
+
+    interp, _ = fake_ni
+    driver = NidaqDriver(cmap, H)
+    driver.open()
+    driver.start()
+    interp.terminal_volts["dev1/ai3"] = 0.05
+    interp.status["read_analog_f64"] = [209800, -200279]
+    interp.status["write_analog_f64"] = [209801, -200292]
+    out = np.zeros(4)
+    driver.pacer(0)
+    with pytest.warns(DaqWarning, match="READ_NOT_COMPLETE_BEFORE_SAMP_CLK"):
+        driver.read(out)
+    assert out[3] == 5.0
+    with pytest.warns(DaqWarning, match="WRITE_NOT_COMPLETE_BEFORE_SAMP_CLK"):
+        driver.write(np.array([1.0, 2.0]))
+    assert interp.output_volts["dev1/ao1"] == 2.0 and driver.deadline_misses == 0
+    driver.pacer(1)
+    with pytest.raises(DaqError, match=r"(?s)read failed: SAMPLES_NO_LONGER_AVAILABLE.*-200279"):
+        driver.read(out)
+    with pytest.raises(DaqError, match=r"(?s)nidaqmx: write failed: .*-200292"):
+        driver.write(np.array([0.0, 0.0]))
+    assert driver.safe_state()["reached"]
+
+
+@pytest.mark.parametrize(("call", "code", "match"), [
+    ("create_ai_voltage_chan", -200170,
+     r"nidaqmx: configuring .*channels_nidaq\.toml failed: PHYSICAL_CHAN_DOES_NOT_EXIST"),
+    ("cfg_samp_clk_timing", -200077,
+     r"configuring .*failed: INVALID_ATTRIBUTE_VALUE"),
+    ("DAQmxSetRealTimeConvLateErrorsToWarnings", -200452,
+     r"DAQmxSetRealTimeConvLateErrorsToWarnings failed with error -200452 \(the device may "
+     r"not support hardware-timed single point\)"),
+], ids=["channel", "timing", "late-to-warnings"])
+def test_a_configuration_error_is_one_daq_error(fake_ni, cmap, call: str, code: int,
+                                                match: str) -> None:
+    interp, cfun = fake_ni
+    (cfun.codes if call.startswith("DAQmx") else interp.status)[call] = [code]
+    driver = NidaqDriver(cmap, H)
+    with pytest.raises(DaqError, match=match):
+        driver.open()
+    driver.close()
+
+
+def test_the_watchdog_is_refreshed_four_times_per_timeout(fake_ni, cmap) -> None:
+    from nidaqmx.constants import WDTTaskAction
+
+    interp, _ = fake_ni
+    driver = NidaqDriver(cmap, H)
+    driver.open()
+    driver.start()
+    for _ in range(250):  # 25 ms at 10 kHz: the 50 ms timeout wants a refresh per 12.5 ms
+        driver.write(np.zeros(2))
+    assert interp.named("control_watchdog_task") == [
+        ("handle3", WDTTaskAction.RESET_TIMER.value)] * 2
+
+
+def test_the_stand_in_refuses_what_nidaqmx_would_not_take(fake_ni) -> None:
+    """The check of the checker: unknown calls and wrong arguments are refused."""
+    from tests.hil.conftest import StandInRefusal
+
+    interp, cfun = fake_ni
+    with pytest.raises(StandInRefusal, match="read_analog_scalar_f64"):
+        interp.read_analog_scalar_f64("handle1", 1.0)
+    with pytest.raises(StandInRefusal, match="start_task"):
+        interp.start_task("handle1", "extra")
+    with pytest.raises(StandInRefusal, match="not a live task handle"):
+        interp.start_task("handle9")
+    with pytest.raises(StandInRefusal, match="DAQmxStartTask"):
+        cfun("DAQmxStartTask")
+    assert len(interp.refused) == 4
+    interp.refused.clear()  # refused on purpose here
 
 
 def test_safe_state_writes_safe_values_holds_the_rest_then_stops(fake_ni, cmap) -> None:
@@ -198,12 +301,13 @@ def test_without_outputs_a_step_writes_nothing(fake_ni) -> None:
     driver.open()
     driver.start()
     out = np.zeros(1)
-    interp.sample = np.array([0.25])
+    interp.terminal_volts["dev1/ai0"] = 0.0025  # 100 nm/V
     for k in range(3):
         driver.pacer(k)
         driver.read(out)
         driver.write(np.zeros(0))
-    assert out[0] == 0.25 and interp.named("write_analog_f64") == []
+    assert out[0] == pytest.approx(0.25, rel=1e-15)
+    assert interp.named("write_analog_f64") == []
     assert driver.safe_state()["reached"]
     driver.close()
 
@@ -273,7 +377,6 @@ def test_software_timed_fallback_configures_no_clock(fake_ni, cmap) -> None:
     driver.open()
     driver.start()
     assert interp.named("cfg_samp_clk_timing") == [] and cfun.calls == []
-    interp.sample = np.zeros(4)
     out = np.zeros(4)
     for k in range(3):
         driver.pacer(k)  # the wall clock, not the device
