@@ -1,8 +1,11 @@
 """``cosim reproduce --quick`` end to end, and the paper's claims checked on its numbers.
 
-One quick reproduction (about 10 minutes on 2 cores) serves every test of this module.
+One quick reproduction (under a minute on 2 cores) serves every test of this module.
 The checks recompute what they assert from the runs' own files, with the paper's
-formulas typed in here, rather than trusting the figure code's verdicts.
+formulas typed in here, rather than trusting the figure code's verdicts. The README's
+numbers are those of the full run (``test_full_reproduction.py``); of the quick run it says
+that the claims tested here hold, and that its spiral is too short for sim2_1 and sim2_4
+(the three starts end 10 % apart, 0.0072-0.0075; L_e over the outer ring 4.66 +- 0.58 nm).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from scipy.stats import spearmanr
 
 from cosim_master.observers import read_timeseries
 from cosim_master.reproduce import FIGURES, ReproduceConfig, add_reproduce_command, reproduce
+from tests.claims import assert_printed
 
 pytestmark = [pytest.mark.slow, pytest.mark.fmu]
 
@@ -91,7 +95,8 @@ def test_all_initial_values_converge_to_the_same_trajectory(runs: dict) -> None:
 
 
 def test_adaptive_error_spread_is_well_below_the_fixed_rate_one(runs: dict) -> None:
-    """sim1_4: same duration, L_e spread at least halved by the adaptation."""
+    """sim1_4: same duration, the fixed rate's L_e spread more than 3x the adaptive one
+    (README, measured results; 3.7x in the quick run, 4.4x in the full one)."""
     adaptive = runs[f"s1_start:eps_hat0={QUICK.nominal_start}"]
     (fixed,) = [row for label, row in runs.items() if label.startswith("s1_fixed:")]
     duration = float(adaptive["scan_duration_s"])
@@ -105,7 +110,7 @@ def test_adaptive_error_spread_is_well_below_the_fixed_rate_one(runs: dict) -> N
         spread[name] = float(np.std(s["L_e"][s["tau"] >= start]))
         if name == "adaptive":
             assert np.mean(s["L_e"][s["tau"] >= start]) == pytest.approx(E_Z_STAR, rel=0.1)
-    assert spread["adaptive"] < 0.5 * spread["fixed"]
+    assert spread["fixed"] > 3 * spread["adaptive"], spread
 
 
 def test_es_is_on_a_better_duration_error_tradeoff_than_fixed_rate(quick: Path) -> None:
@@ -136,9 +141,29 @@ def test_scenario_two_rate_decreases_as_the_radius_grows(runs: dict) -> None:
         # At the end of the outward scan the line error is at the set point ...
         last = (s["tau"] > scan - T_L) & (s["tau"] <= scan)
         assert np.max(s["L_e"][last]) == pytest.approx(E_Z_STAR, rel=0.15), n
-        # ... and on the way back in, the rate grows as the radius shrinks.
+        # ... and on the way back in, the rate grows as the radius shrinks: monotonically
+        # but for round-off (-1.00, -0.98, -1.00 in the quick run, -1.00 in the full one).
         inward = (s["tau"] >= scan) & (radius >= A_L / math.sqrt(2))
-        assert spearmanr(radius[inward], s["eps_hat"][inward]).statistic < 0, n
+        assert spearmanr(radius[inward], s["eps_hat"][inward]).statistic < -0.95, n
+
+
+def test_the_quick_spiral_is_too_short_for_sim2_1_and_sim2_4(runs: dict) -> None:
+    """README: the three starts end 10 % apart (0.0072-0.0075); the adaptive L_e over the
+    outer ring is 4.66 +- 0.58 nm (so those claims do not hold in the quick run)."""
+    n = QUICK.n_two
+    scan = n * T_L
+    starts = [series(runs[f"s2_start:eps_hat0={start}"]) for start in QUICK.starts_two]
+    ends = [float(np.interp(scan, s["tau"], s["eps_hat"])) for s in starts]
+    assert_printed(min(ends), "0.0072", "quick sim2_1 lowest end")
+    assert_printed(max(ends), "0.0075", "quick sim2_1 highest end")
+    grid = np.linspace(0.9 * scan, scan, 100)
+    stack = np.vstack([np.interp(grid, s["tau"], s["eps_hat"]) for s in starts])
+    assert_printed(np.max((stack.max(0) - stack.min(0)) / stack.mean(0)), "0.10",
+                   "quick sim2_1 spread over the last tenth")
+    s = series(runs[f"s2_start:eps_hat0={QUICK.nominal_start}"])
+    outer = A_L * np.abs(np.sin(2 * math.pi / (4 * n * T_L) * s["tau"])) >= A_L / math.sqrt(2)
+    assert_printed(s["L_e"][outer].mean(), "4.66", "quick sim2_4 adaptive mean L_e")
+    assert_printed(s["L_e"][outer].std(), "0.58", "quick sim2_4 adaptive std L_e")
 
 
 def test_a_second_reproduction_reuses_every_scan(quick: Path) -> None:
