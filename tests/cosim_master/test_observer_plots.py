@@ -63,15 +63,48 @@ def test_memory_does_not_depend_on_rows(tmp_path):
     assert long < 2 * 500 * 3 * 8 + 20_000  # two (buckets x signals) arrays and change
 
 
-def test_png_is_written_with_set_point(tmp_path):
-    info = make_info(tmp_path, n_lines=20)
-    rows = raster_rows(info, surface)
-    observer = ScanRatePlotObserver()
-    feed(observer, info, rows)
-    assert observer.path == tmp_path / "scan_rate.png"
-    pixels = imread(observer.path)
+def test_png_is_written_with_set_point(tmp_path, monkeypatch):
+    """The PNG shows the set point: a dashed line at L_e = e_z* across the lower panel.
+
+    Found in the pixels: the figure is drawn with and without a set point, and along the
+    image row where the lower panel's y = e_z* lies, only the one with it is dark over
+    most of the panel's width.
+    """
+    from matplotlib.figure import Figure
+
+    drawn = []
+    savefig = Figure.savefig
+
+    def keep(self, *args, **kwargs):
+        savefig(self, *args, **kwargs)
+        drawn.append(self)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    images = {}
+    for name, e_z_star in (("with", 4.0), ("without", None)):
+        info = make_info(tmp_path / name, n_lines=20, e_z_star=e_z_star)
+        observer = ScanRatePlotObserver()
+        feed(observer, info, raster_rows(info, surface))
+        assert observer.path == tmp_path / name / "scan_rate.png"
+        images[name] = imread(observer.path)
+    pixels = images["with"]
     assert pixels.shape[:2] == (720, 960)  # 8 x 6 in at 120 dpi
     assert len(np.unique(pixels.reshape(-1, pixels.shape[-1]), axis=0)) > 50
+    fig = drawn[0]
+    bottom = fig.axes[1]
+    assert "$e_z^*$ = 4 nm" in [t.get_text() for t in bottom.get_legend().get_texts()]
+    fig.set_dpi(120)  # where savefig drew it: pixels of the PNG, origin at the bottom
+    x0, x1 = bottom.get_xlim()
+    (left, y), (right, _) = bottom.transData.transform([(x0, 4.0), (x1, 4.0)])
+    row = int(round(720 - y))
+    cols = slice(int(left) + 5, int(right) - 5)
+
+    def dark(image: np.ndarray) -> float:
+        band = image[row - 1:row + 2, cols, :3].mean(axis=2) < 0.3
+        return float(band.any(axis=0).mean())  # dark somewhere in the 3-pixel band
+
+    assert dark(images["with"]) > 0.4, dark(images["with"])  # dashed: half of it ink
+    assert dark(images["without"]) < 0.1, dark(images["without"])
 
 
 def test_optional_columns_may_be_missing(tmp_path):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import brentq
 
 from plant_models.actuators import (
     COEFFICIENT_SETS,
@@ -20,6 +21,7 @@ from plant_models.actuators import (
     y_actuator,
     z_actuator,
 )
+from tests.claims import assert_printed
 
 # The paper's numbers, typed again here from the .tex (independent of the module).
 PRINTED = {
@@ -68,6 +70,8 @@ class TestXY:
         model = FACTORY[axis](coefficients)
         assert model.dc_gain() == pytest.approx(num[-1] / den[-1], rel=1e-12)
         assert model.dc_gain() == pytest.approx(PAPER_DC[axis], abs=0.006)
+        if coefficients == "published":  # README: 0.514, 0.511 (and G_zo's 0.0475)
+            assert_printed(model.dc_gain(), f"{PAPER_DC[axis]}", f"{axis} DC gain")
 
     def test_poles_are_roots_of_printed_denominator(self, axis, coefficients):
         model = FACTORY[axis](coefficients)
@@ -118,6 +122,8 @@ class TestZ:
         assert model.is_stable()
         assert model.dc_gain() == pytest.approx(printed[0][-1] / printed[1][-1], rel=1e-12)
         assert model.dc_gain() == pytest.approx(PAPER_DC["z"], abs=5e-4)
+        if coefficients == "published":
+            assert_printed(model.dc_gain(), "0.0475", "G_zo DC gain")
         w = np.logspace(-1, 3, 200)
         np.testing.assert_allclose(np.abs(model.frequency_response(w)), _mag(printed, w), rtol=0.01)
 
@@ -125,7 +131,10 @@ class TestZ:
         printed = SETS[coefficients]["z"]
         model = _quiet_z(fix="reflect", coefficients=coefficients)
         w = np.logspace(-1, 6, 400)
-        np.testing.assert_allclose(np.abs(model.frequency_response(w)), _mag(printed, w), rtol=1e-9)
+        # README: |G_zo(jw)| kept *exactly* (mirrored poles have the same |jw - p|): to
+        # round-off, 5e-15 measured.
+        np.testing.assert_allclose(np.abs(model.frequency_response(w)), _mag(printed, w),
+                                   rtol=1e-14)
         roots = np.roots(printed[1])
         mirrored = np.where(roots.real > 0, -roots.real + 1j * roots.imag, roots)
         np.testing.assert_allclose(model.poles(), np.sort_complex(mirrored), rtol=1e-9)
@@ -139,6 +148,32 @@ class TestZ:
         w = np.logspace(0, 5, 100)
         np.testing.assert_allclose(np.abs(model.frequency_response(w)), _mag((printed[0], den), w),
                                    rtol=1e-9)
+
+    def test_the_readme_numbers_of_the_repairs(self, coefficients):
+        """README: poles 1.12e4 +- 2.76e4j (published; 2.77e4j four-digit); reflect adds
+        2.9 deg of lag at 1e3 rad/s; the coefficient fix changes |G| by 0.36 % below 1e3."""
+        printed = SETS[coefficients]["z"]
+        roots = np.roots(printed[1])
+        (pole,) = roots[(roots.real > 0) & (roots.imag > 0)]
+        assert_printed(pole.real, "1.12e4", "G_zo unstable pole, real part")
+        assert_printed(pole.imag, {"published": "2.76e4", "four_digit": "2.77e4"}[coefficients],
+                       "G_zo unstable pole, imaginary part")
+        reflect = _quiet_z(fix="reflect", coefficients=coefficients)
+        at = 1e3j
+        lag = np.angle(np.polyval(printed[0], at) / np.polyval(printed[1], at)) - np.angle(
+            reflect.frequency_response(np.array([1e3]))[0])
+        assert_printed(np.degrees(lag), "2.9", "phase lag of the reflected G_zo at 1e3 rad/s")
+        fixed = _quiet_z(fix="coefficient", coefficients=coefficients)
+        w = np.logspace(-1, 3, 2000)
+        change = np.max(np.abs(np.abs(fixed.frequency_response(w)) / _mag(printed, w) - 1))
+        assert_printed(100 * change, "0.36", "coefficient fix, |G| change below 1e3 rad/s (%)")
+
+    def test_the_z_loop_crosses_over_near_340_rad_s(self, coefficients):
+        """README: the Z loop's crossover is about 340 rad/s (|G_zo k_i / jw| = 1)."""
+        model = _quiet_z(fix="reflect", coefficients=coefficients)
+        crossover = brentq(lambda w: abs(model.frequency_response(np.array([w]))[0])
+                           * 7.14e3 / w - 1.0, 10.0, 1e4)
+        assert abs(crossover - 340) < 5  # two digits
 
     def test_coefficient_fix_warning_says_what_it_did(self, coefficients):
         with pytest.warns(UnstableModelWarning, match=r"s\^2 coefficient .* read as 1\.14"):

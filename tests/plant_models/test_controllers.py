@@ -93,8 +93,10 @@ class TestInternalModelController:
             ss = ctrl.state_space(eps)
             ad, bd = signal.cont2discrete((ss.A, ss.B, ss.C, ss.D), H, method="zoh")[:2]
             phi, gamma = ctrl.discrete_matrices(eps)
-            np.testing.assert_allclose(phi, ad, rtol=1e-10, atol=1e-14)
-            np.testing.assert_allclose(gamma, bd[:, 0], rtol=1e-10, atol=1e-20)
+            # README: equal to cont2discrete to 1e-15 of each matrix's largest entry
+            # (measured: 1e-17): the closed forms are the exponential, not an approximation.
+            assert np.max(np.abs(phi - ad)) <= 1e-15 * np.max(np.abs(ad)), (design, eps)
+            assert np.max(np.abs(gamma - bd[:, 0])) <= 1e-15 * np.max(np.abs(bd)), (design, eps)
 
     def test_output_map_does_not_depend_on_eps(self):
         ctrl = InternalModelController(K_D, DESIGNS["spiral"], H)
@@ -216,8 +218,9 @@ def test_tracking_error_vanishes_at_fixed_eps(pattern, axis, eps, simulate, deca
     idx = 0 if axis == "x" else 1
     err = simulate(plant, ctrl, lambda tau: pattern.reference(tau)[idx], eps, n)
     settled = np.max(np.abs(err[-int(0.05 / H):])) / pattern.amplitude
-    # Measured: 1e-13 .. 1e-11 (raster, from a 2 um initial error), ~1e-15 (spiral).
-    assert settled < 1e-8
+    # README: a settled error of at most 2e-9 of the amplitude on the raster (1e-10 to
+    # 1.3e-9 measured, from a 2 um initial error), 2e-12 on the spiral (1e-13 to 1.1e-12).
+    assert settled <= (2e-12 if pattern.name == "spiral" else 2e-9), settled
     assert np.max(np.abs(err)) > 1e3 * settled * pattern.amplitude  # it did converge
 
 

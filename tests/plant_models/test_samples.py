@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import brentq
 
 from plant_models.actuators import UnstableModelWarning, z_actuator
 from plant_models.controllers import IntegralController
@@ -23,6 +24,7 @@ from plant_models.samples import (
     SigmoidGrating,
     sample_from_spec,
 )
+from tests.claims import assert_printed
 
 coords = st.floats(-3.0, 3.0, allow_nan=False)
 
@@ -140,11 +142,34 @@ class TestSigmoidGrating:
         slow, design = peak(3.0), peak(9.0)
         assert slow == pytest.approx(g.peak_error_estimate(3.0), rel=0.03)
         assert design == pytest.approx(g.peak_error_estimate(9.0), rel=0.12)
-        assert 3.8 < design < 4.2  # e_z* = 4 nm at v_n = 9 um/s
-        # On the spiral at r = 2 um the edge at x = 0.75 is crossed at
-        # v_n = r omega_l eps sqrt(1 - (0.75/r)^2): e_z* needs eps near 0.008.
-        eps_star = 9.0 / (2.0 * 2 * math.pi / 0.01 * math.sqrt(1 - (0.75 / 2.0) ** 2))
-        assert 0.005 < eps_star < 0.01
+        # README: e_z* = 4 nm is reached at a normal tip speed of 9 um/s (the peak grows
+        # with the speed: bisection on the simulated loop, not on the estimate) ...
+        low, high = 3.0, 20.0
+        for _ in range(14):
+            mid = 0.5 * (low + high)
+            low, high = (mid, high) if peak(mid) < 4.0 else (low, mid)
+        v_star = 0.5 * (low + high)
+        assert_printed(v_star, "9.0", "normal speed for e_z* = 4 nm (um/s)")
+        # ... so the optimum falls with the spiral radius: at radius r the circle crosses
+        # the edge x_e (where the height is half the step) at the normal speed
+        # v_n = r omega_l eps sqrt(1 - (x_e/r)^2), omega_l = 2 pi / T_l.
+        x_e = brentq(lambda x: g.height(x, 0.0) - 0.5 * g.step_height, 0.0, 1.5)
+        assert x_e == pytest.approx(0.75, abs=1e-9)  # the trench's edge, pitch 3, duty 0.5
+
+        def eps_star(r: float) -> float:
+            return v_star / (r * 2 * math.pi / 0.01 * math.sqrt(1 - (x_e / r) ** 2))
+
+        assert_printed(eps_star(1.0), "0.022", "eps* at r = 1 um")
+        assert_printed(eps_star(2.0), "0.0078", "eps* at the edge, r = 2 um")
+
+    def test_the_edges_rise_from_10_to_90_percent_over_0_13_um(self):
+        """README: logistic edges of scale 0.03 um, 10-90 % rise over 0.13 um."""
+        g = SigmoidGrating()
+        assert g.edge_scale == 0.03
+        step = g.step_height
+        rise = (brentq(lambda x: g.height(x, 0.0) - 0.9 * step, 0.0, 1.5)
+                - brentq(lambda x: g.height(x, 0.0) - 0.1 * step, 0.0, 1.5))
+        assert_printed(rise, "0.13", "10-90 % rise (um)")
 
 
 class TestHeightMap:

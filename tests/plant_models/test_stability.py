@@ -34,6 +34,7 @@ from plant_models.stability import (
     z_sensitivity,
     z_sensitivity_slope,
 )
+from tests.claims import assert_printed
 
 H = 1e-4
 PATTERNS = [SinusoidalRaster(), TriangularRaster(), Spiral(), Cycloid(), Lissajous(),
@@ -59,6 +60,34 @@ def test_paper_values_raster_and_spiral():
     spiral = xy_stability_limit(Spiral())
     assert 0.245 < spiral.eps_bar < 0.255
     assert spiral.eps_bar == min(spiral.per_axis.values())
+
+
+# README, "Stability limits": X / Y -> eps_bar, continuous and sampled at 10 kHz (N = 100).
+README_LIMITS = {
+    "raster": (SinusoidalRaster(), ("0.692", "0.239", "0.239"), ("0.620", "0.222", "0.222")),
+    "spiral": (Spiral(), ("0.252", "0.268", "0.252"), ("0.237", "0.251", "0.237")),
+    "cycloid": (Cycloid(), ("0.692", "0.141", "0.141"), (None, None, "0.133")),
+    "lissajous": (Lissajous(), ("0.692", "0.773", "0.692"), (None, None, "0.620")),
+}
+
+
+@pytest.mark.parametrize("name", list(README_LIMITS))
+def test_the_readme_table_of_limits(name):
+    pattern, continuous, sampled = README_LIMITS[name]
+    for limit, printed in ((xy_stability_limit(pattern), continuous),
+                           (xy_stability_limit(pattern, h=H), sampled)):
+        for value, text in zip((limit.per_axis["x"], limit.per_axis["y"], limit.eps_bar),
+                               printed, strict=True):
+            if text is not None:
+                assert_printed(value, text, f"{name} limit (h = {limit})")
+
+
+@pytest.mark.parametrize(("n_lines", "printed"), [(10, "0.021"), (20, "0.044"),
+                                                  (50, "0.111"), (200, "0.446")])
+def test_the_raster_limit_scales_with_n(n_lines, printed):
+    """README: at 10 kHz the raster's limit is 0.021 (N = 10) ... 0.446 (N = 200)."""
+    assert_printed(xy_stability_limit(SinusoidalRaster(n_lines=n_lines), h=H).eps_bar, printed,
+                   f"raster eps_bar, N = {n_lines}")
 
 
 @pytest.mark.parametrize("pattern", PATTERNS, ids=PATTERN_IDS)
@@ -185,6 +214,10 @@ class TestZSensitivity:
     def test_k_sz_is_the_papers(self, fix, coefficients, method):
         k_sz = z_sensitivity_slope(fix=fix, coefficients=coefficients, method=method)
         assert k_sz == pytest.approx(2.95e-3, rel=0.02)
+
+    def test_k_sz_is_the_readmes(self):
+        """README: k_Sz computed from the models = 2.9505e-3 (paper: 2.95e-3)."""
+        assert_printed(z_sensitivity_slope(), "2.9505e-3", "k_Sz")
 
     def test_limit_is_one_over_loop_gain(self):
         num, den = COEFFICIENT_SETS["published"]["z"]
