@@ -96,7 +96,7 @@ def test_png_is_written_with_set_point(tmp_path, monkeypatch):
     fig.set_dpi(120)  # where savefig drew it: pixels of the PNG, origin at the bottom
     x0, x1 = bottom.get_xlim()
     (left, y), (right, _) = bottom.transData.transform([(x0, 4.0), (x1, 4.0)])
-    row = int(round(720 - y))
+    row = int(np.rint(720 - y))
     cols = slice(int(left) + 5, int(right) - 5)
 
     def dark(image: np.ndarray) -> float:

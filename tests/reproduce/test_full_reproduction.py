@@ -290,3 +290,15 @@ def test_sim2_4_adaptive_against_fixed_rate_on_the_spiral(full: Path, runs: dict
     outer = radius(100, tau_line) >= A_L / math.sqrt(2)
     assert spearmanr(radius(100, tau_line[outer]), maxima[outer]).statistic > 0.9
     assert verdicts(full, "sim2_4") == [True, True, False]
+
+
+def test_the_fixed_rate_scenarios_take_as_long_as_the_adaptive_ones(runs: dict) -> None:
+    """README (FMUs): scenario1_fixed, scenario2_fixed and raster_fixed run at eps = 0.01522,
+    0.01245 and 0.02079, the mean eps (tau_end / duration) of the adaptive scans."""
+    from fmus.scenarios import FIXED_RATES
+
+    for name, run, tau_end in (("scenario1", runs["s1_start:eps_hat0=0.02"], raster_end(100)),
+                               ("scenario2", runs["s2_start:eps_hat0=0.02"], 100 * T_L),
+                               ("raster", runs["raster_es:e_z_star=4.0,eps_hat0=0.02"],
+                                raster_end(100))):
+        assert_printed(tau_end / run.duration, f"{FIXED_RATES[name]}", f"{name} eps_fixed")
