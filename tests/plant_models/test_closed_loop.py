@@ -45,7 +45,8 @@ def test_max_line_error_matches_the_paper_approximation_mid_scan(eps: float) -> 
         ratios.append(np.abs(e_z[line]).max() / paper_line_error(start + t_l / 2, eps))
     ratios = np.array(ratios)
     assert len(ratios) >= 19
-    assert np.all(np.abs(ratios - 1.0) < 0.10), ratios
+    # README: within 10 % on every line; measured 1.0025-1.0037 (eps = 0.01, 0.02).
+    assert np.all(np.abs(ratios - 1.0) < 0.005), ratios
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
