@@ -4,7 +4,10 @@ A real-time claim ("the virtual DAQ holds 10 kHz on an otherwise idle machine") 
 judged on a machine that was idle but for the run. :class:`OtherLoad` measures that over a
 block of code from the kernel's own accounting (``/proc/stat``): the CPU time every other
 process used (all CPU time minus this process's and its reaped children's, the virtual-DAQ
-process among them) and the time the hypervisor stole from this VM.
+process among them) and the time the hypervisor stole from this VM; and, right after the
+block, the wall time a spinning loop loses to stalls
+(:func:`cosim_master.hil.bench.machine_stalls`): a VM whose vCPU is taken away without
+the steal being accounted stalls every paced loop.
 """
 
 from __future__ import annotations
@@ -65,12 +68,19 @@ class OtherLoad:
         own = _own_seconds() - self._own0
         self.other_cores = max((busy - self._busy0) / _TICKS - own, 0.0) / self.wall_s
         self.steal_cores = (steal - self._steal0) / _TICKS / self.wall_s
+        from cosim_master.hil.bench import machine_stalls
 
-    def idle_but_for_us(self, limit: float = 0.1) -> bool:
-        """Others and the hypervisor took less than ``limit`` of one core on average."""
-        return self.measured and self.other_cores + self.steal_cores < limit
+        self.stalls = machine_stalls(1.0)
+
+    def idle_but_for_us(self, limit: float = 0.1, stalls: float = 0.05) -> bool:
+        """Others and the hypervisor took less than ``limit`` of one core on average, and a
+        spinning loop loses less than ``stalls`` of the wall time to stalls."""
+        return (self.measured and self.other_cores + self.steal_cores < limit
+                and self.stalls["fraction"] < stalls)
 
     def describe(self) -> dict[str, Any]:
         """The numbers, for a skip or failure message."""
         return {"wall_s": round(self.wall_s, 2), "other_cores": round(self.other_cores, 3),
-                "steal_cores": round(self.steal_cores, 3), "cores": os.cpu_count()}
+                "steal_cores": round(self.steal_cores, 3), "cores": os.cpu_count(),
+                "stall_fraction": round(self.stalls["fraction"], 4),
+                "longest_stall_ms": round(1e3 * self.stalls["max_s"], 1)}

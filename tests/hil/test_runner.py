@@ -245,8 +245,9 @@ def test_10_khz_pace_is_reported_by_the_run_and_checked_against_its_own_record(
 
     No lower rate is tried instead. "Otherwise idle" is measured over the run itself
     (:class:`~tests.hil.machine.OtherLoad`): when other processes or the hypervisor took
-    more than 10 % of a core, the machine cannot answer and the claim is skipped with the
-    measured numbers; when they did not, 10 kHz must have been held.
+    more than 10 % of a core, or the VM stalls a spinning loop for more than 5 % of the
+    time, the machine cannot answer and the claim is skipped with the measured numbers;
+    else 10 kHz must have been held.
     """
     realistic_run, load = realistic
     timing = realistic_run.report["timing"]
@@ -267,7 +268,8 @@ def test_10_khz_pace_is_reported_by_the_run_and_checked_against_its_own_record(
     print(f"\nHIL pace at 10 kHz: {json.dumps(results)}")
     if not load.idle_but_for_us():
         pytest.skip(f"other work took {load.other_cores:.2f} cores and the hypervisor "
-                    f"{load.steal_cores:.2f} during the paced run: the machine was not "
+                    f"{load.steal_cores:.2f} during the paced run, a spinning loop then lost "
+                    f"{100 * load.stalls['fraction']:.1f} % to stalls: the machine was not "
                     f"otherwise idle; measured: {json.dumps(results)}")
     assert _held(timing), f"10 kHz not held on an otherwise idle machine: {results}"
 
