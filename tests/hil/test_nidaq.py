@@ -1,8 +1,10 @@
-"""The nidaqmx backend, through nidaqmx's own objects on a recording interpreter.
+"""The nidaqmx backend, through nidaqmx's own objects on a strict NI stand-in.
 
 No NI-DAQmx driver and no device are needed: ``fake_ni`` replaces only the layer that
-would call the C library, so these tests check the calls (and the real enum values) that
-would reach NI-DAQmx. The ``hil``-marked test at the end needs a real device.
+would call the C library (see ``tests/hil/conftest.py``), so these tests check the calls
+(and the real enum values) that would reach NI-DAQmx, refuse any other, read and write
+volts at the terminals through the channels' scales, and return NI-DAQmx's warnings and
+error codes through nidaqmx's own error handling. The ``hil``-marked test needs a device.
 """
 
 from __future__ import annotations
