@@ -27,6 +27,7 @@ for bit (``kernel="python"``).
 
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import sys
@@ -278,6 +279,15 @@ class Execution:
         loop = self._loop(spec)
         state = self.state
         restore = self._catch_signals(loop)
+        paced = self._pacer is not None and gc.isenabled()
+        if paced:
+            # Real time: a full garbage collection of a process with numpy, scipy and
+            # Python FMUs loaded takes tens of ms (a missed watchdog). Everything alive now
+            # is frozen out of the collector, and it does not run while the steps are
+            # paced; what a step allocates is freed by reference counting.
+            gc.collect()
+            gc.freeze()
+            gc.disable()
         watch = None
         if self._step_timeout is not None and self._on_hang is not None:
             watch = _HangWatch(self, loop, self._step_timeout, self._on_hang)
@@ -289,6 +299,9 @@ class Execution:
                 self._active = loop
                 outcome = loop.run_until(state, self._on_block, self._stop_pending, k_until)
         finally:
+            if paced:
+                gc.enable()
+                gc.unfreeze()
             if watch is not None:
                 watch.stop()
             self._active = None

@@ -13,6 +13,7 @@ view's process inherits the descriptor)::
     header[WRITTEN]   rows published so far (monotonic; row r sits at r % capacity)
     header[WIDTH]     float64 columns per row (the run's recorded names)
     header[CAPACITY]  rows the ring holds
+    header[THINNED]   rows the writer left out to keep within its budget (a fast run)
     probes[N_PROBES]  float64 values sampled with each block (wall clock, HIL counters)
     rows[CAPACITY, WIDTH]
 
@@ -26,15 +27,21 @@ from __future__ import annotations
 import mmap
 import os
 import tempfile
+import time
 
 import numpy as np
 
 __all__ = ["N_PROBES", "RING_BYTES", "RingReader", "RingWriter", "create_ring_file"]
 
-WRITTEN, WIDTH, CAPACITY = 0, 1, 2
+WRITTEN, WIDTH, CAPACITY, THINNED = 0, 1, 2, 3
 _HEADER = 8  # int64 slots
 N_PROBES = 16  # float64 slots
 RING_BYTES = 16 * 1024 * 1024  # about 200 000 rows of the usual 10 columns
+# Rows per second of wall time the writer hands on: 25 times a 10 kHz HIL run. The compiled
+# kernel records a few million rows a second, more than a view can bin or a viewer see;
+# beyond the budget whole blocks are left out (and counted), which keeps the view's cost
+# to the run and its process's CPU bounded whatever the run's speed.
+BUDGET_ROWS_PER_S = 250_000
 _ROWS_OFFSET = 8 * (_HEADER + N_PROBES)
 
 
@@ -88,7 +95,17 @@ class RingWriter(_Ring):
     ----------
     fd : int
         Descriptor of a file from :func:`create_ring_file` (kept open by the caller).
+    budget : float
+        Rows per second of wall time handed on (a token bucket, one second's burst); a
+        block beyond it is left out and counted in ``header[THINNED]``.
     """
+
+    def __init__(self, fd: int, budget: float = BUDGET_ROWS_PER_S) -> None:
+        super().__init__(fd)
+        self.budget = float(budget)
+        self._allowance = self.budget
+        self._last = time.monotonic()
+        self._thinned = 0
 
     def configure(self, width: int) -> int:
         """Lay the ring out for rows of ``width`` columns; returns the capacity in rows."""
@@ -99,16 +116,29 @@ class RingWriter(_Ring):
         self.header[WIDTH] = width
         self.header[CAPACITY] = self.capacity
         self.header[WRITTEN] = 0
+        self.header[THINNED] = 0
         self._written = 0
+        self._thinned = 0
+        self._allowance = self.budget
+        self._last = time.monotonic()
         return self.capacity
 
     def write(self, block: np.ndarray) -> None:
         """Copy ``block`` (rows x width) into the ring, then publish it.
 
-        The whole per-block cost of the live view in the run: one or two ``memcpy``.
+        The whole per-block cost of the live view in the run: one or two ``memcpy``, or
+        nothing when the run is faster than the budget (the block is counted as thinned).
         """
         rows, capacity = self.rows, self.capacity
         n = len(block)
+        now = time.monotonic()
+        self._allowance = min(self.budget, self._allowance + (now - self._last) * self.budget)
+        self._last = now
+        if n > self._allowance:
+            self._thinned += n
+            self.header[THINNED] = self._thinned
+            return
+        self._allowance -= n
         written = self._written
         if n > capacity:  # only the newest rows fit
             written += n - capacity
@@ -130,6 +160,8 @@ class RingReader(_Ring):
     ----------
     dropped : int
         Rows the reader lost because the writer overwrote them first.
+    thinned : int
+        Rows the writer left out to keep within its budget.
     """
 
     def __init__(self, fd: int) -> None:
@@ -167,3 +199,8 @@ class RingReader(_Ring):
             self.dropped += min(overwritten, n)
             out = out[overwritten:]
         return out
+
+    @property
+    def thinned(self) -> int:
+        """Rows the writer left out to keep within its budget (a run faster than the view)."""
+        return int(self.header[THINNED]) if self.capacity else 0

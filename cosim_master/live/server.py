@@ -234,7 +234,7 @@ class _Loop:
         state = self.live.state
         if state is not None:
             rows = self.ring.read()
-            state.ingest(rows, self.ring.probes, self.ring.dropped)
+            state.ingest(rows, self.ring.probes, self.ring.dropped + self.ring.thinned)
 
     def _maybe_publish(self) -> None:
         state = self.live.state

@@ -65,3 +65,28 @@ def test_probes_are_shared(ring: tuple[RingWriter, RingReader]) -> None:
     writer, reader = ring
     writer.probes[:3] = (1.5, 2.0, 7.0)
     np.testing.assert_array_equal(reader.probes[:3], (1.5, 2.0, 7.0))
+
+
+def test_a_run_faster_than_the_budget_is_thinned_by_whole_blocks_and_counted() -> None:
+    """The compiled kernel records millions of rows a second: the view takes its budget."""
+    import time
+
+    fd = create_ring_file(8 * (24 + 1000 * WIDTH))
+    writer, reader = RingWriter(fd, budget=250.0), RingReader(fd)  # 250 rows per second
+    writer.configure(WIDTH)
+    reader.configure(WIDTH)
+    try:
+        first, second, third = _blocks([200, 200, 200])
+        writer.write(first)  # within the first second's allowance
+        writer.write(second)  # 400 > 250: left out at once
+        got = reader.read()
+        np.testing.assert_array_equal(got, first)
+        assert reader.thinned == 200 and reader.dropped == 0
+        time.sleep(1.0)  # the allowance fills again
+        writer.write(third)
+        np.testing.assert_array_equal(reader.read(), third)
+        assert reader.thinned == 200
+    finally:
+        writer.close()
+        reader.close()
+        os.close(fd)

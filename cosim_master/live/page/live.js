@@ -205,7 +205,7 @@ function drawProgress(frame) {
   }
   const dropped = $("dropped");
   dropped.hidden = !frame.dropped_rows;
-  dropped.textContent = `${frame.dropped_rows} rows were too old for this view when it got to them ` +
+  dropped.textContent = `${frame.dropped_rows} rows are not shown: the run outpaced this view ` +
     "(the run recorded them all; the images here miss them).";
 }
 
