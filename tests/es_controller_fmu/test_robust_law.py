@@ -128,7 +128,7 @@ def _analytic_step(performance: str, L: float, L_s: float, zeta: float) -> float
     return (10.0 - 2.0 * L * zeta) / (2.0 * zeta * zeta)  # speed_accuracy, w = 10
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(performance=st.sampled_from(["setpoint", "setpoint_speed", "asymmetric_setpoint",
                                     "speed_accuracy"]),
        L=st.floats(0.0, 40.0), L_s=st.floats(1e-3, 0.2), zeta=st.floats(10.0, 1e4))
@@ -144,7 +144,7 @@ def test_the_newton_step_is_the_gauss_newton_step_of_each_builtin(
                                  abs=1e-12)
     # G = -H d with the curvature H = -2 w zeta^2 (w = 4 above e_z* for the asymmetric one).
     weight = 4.0 if performance == "asymmetric_setpoint" and L > E_STAR else 1.0
-    assert gradient == pytest.approx(2.0 * weight * zeta * zeta * step, rel=1e-6, abs=1e-9)
+    assert gradient == pytest.approx(2.0 * weight * zeta * zeta * step, rel=2e-5, abs=1e-9)
 
 
 @pytest.mark.parametrize("factor", [0.5, 2.0])

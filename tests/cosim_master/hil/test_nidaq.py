@@ -1,8 +1,8 @@
 """The nidaqmx backend, through nidaqmx's own objects on a strict NI stand-in.
 
-No NI-DAQmx driver and no device are needed: ``fake_ni`` replaces only the layer that
-would call the C library (see ``tests/hil/conftest.py``), so these tests check the calls
-(and the real enum values) that would reach NI-DAQmx, refuse any other, read and write
+No NI-DAQmx driver and no device are needed: ``fake_ni`` replaces only the layer that would
+call the C library (see ``tests/cosim_master/hil/conftest.py``), so these tests check the
+calls (and the real enum values) that would reach NI-DAQmx, refuse any other, read and write
 volts at the terminals through the channels' scales, and return NI-DAQmx's warnings and
 error codes through nidaqmx's own error handling. The ``hil``-marked test needs a device.
 """
@@ -30,7 +30,7 @@ from nidaqmx.constants import (  # noqa: E402
 
 from cosim_master.hil.nidaq import NidaqDriver  # noqa: E402
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "cosim_master" / "hil" / "examples"
+EXAMPLES = Path(__file__).resolve().parents[3] / "cosim_master" / "hil" / "examples"
 H = 1e-4
 
 
@@ -209,7 +209,7 @@ def test_the_watchdog_is_refreshed_four_times_per_timeout(fake_ni, cmap) -> None
 
 def test_the_stand_in_refuses_what_nidaqmx_would_not_take(fake_ni) -> None:
     """The check of the checker: unknown calls and wrong arguments are refused."""
-    from tests.hil.conftest import StandInRefusal
+    from tests.cosim_master.hil.conftest import StandInRefusal
 
     interp, cfun = fake_ni
     with pytest.raises(StandInRefusal, match="read_analog_scalar_f64"):

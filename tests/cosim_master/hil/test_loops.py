@@ -11,7 +11,7 @@ from cosim_master.hil.channels import default_channel_map, load_channel_map
 from cosim_master.hil.loops import HilLoops, plan_hil
 from cosim_master.ssp_loader import load
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "cosim_master" / "hil" / "examples"
+EXAMPLES = Path(__file__).resolve().parents[3] / "cosim_master" / "hil" / "examples"
 
 
 def test_the_sim_map_fits_scenario_one_as_it_is(scenario1: Path) -> None:

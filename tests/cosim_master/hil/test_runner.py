@@ -29,7 +29,7 @@ from cosim_master.hil.runner import HilOptions, HilResult, run_hil
 from cosim_master.hil.sim import SimDaq, SimOptions
 from cosim_master.observers import read_timeseries
 from tests.claims import assert_printed
-from tests.hil.machine import OtherLoad
+from tests.cosim_master.hil.machine import OtherLoad
 
 E_Z_STAR = 4.0  # nm, Scenario One's set point
 # Tests about something other than real time do not let a loaded machine decide: no rate
@@ -244,10 +244,10 @@ def test_10_khz_pace_is_reported_by_the_run_and_checked_against_its_own_record(
     1 % of the steps late, p99 lateness within one period).
 
     No lower rate is tried instead. "Otherwise idle" is measured over the run itself
-    (:class:`~tests.hil.machine.OtherLoad`): when other processes or the hypervisor took
-    more than 10 % of a core, or the VM stalls a spinning loop for more than 5 % of the
-    time, the machine cannot answer and the claim is skipped with the measured numbers;
-    else 10 kHz must have been held.
+    (:class:`~tests.cosim_master.hil.machine.OtherLoad`): when other processes or the
+    hypervisor took more than 10 % of a core, or the VM stalls a spinning loop for more than
+    5 % of the time, the machine cannot answer and the claim is skipped with the measured
+    numbers; else 10 kHz must have been held.
     """
     realistic_run, load = realistic
     timing = realistic_run.report["timing"]
@@ -474,8 +474,9 @@ def test_rate_sweep_reports_what_each_rate_achieved(build_dir: Path) -> None:
     """``python -m cosim_master.hil.bench``'s sweep: 10 s of wall time per rate.
 
     Its accounting holds whatever the load; on a machine otherwise idle during the sweep
-    (measured, see :class:`~tests.hil.machine.OtherLoad`) every rate up to 10 kHz is held
-    (README: the virtual DAQ holds 10 kHz), else that part is skipped with the numbers.
+    (measured, see :class:`~tests.cosim_master.hil.machine.OtherLoad`) every rate up to 10
+    kHz is held (README: the virtual DAQ holds 10 kHz), else that part is skipped with the
+    numbers.
     """
     from cosim_master.errors import ScenarioError
     from cosim_master.hil.bench import rate_sweep

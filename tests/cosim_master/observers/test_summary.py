@@ -10,7 +10,7 @@ import pytest
 
 from cosim_master.observers import RunningStats, SummaryObserver
 
-from .test_observer_support import feed, make_info, raster_rows, status_for
+from .support import feed, make_info, raster_rows, status_for
 
 
 def surface(x, y):

@@ -8,8 +8,8 @@ import pytest
 from cosim_master.observers import TimeSeriesNpyObserver, read_timeseries
 from cosim_master.observers.timeseries_npy import npy_header
 
-from .test_observer_support import NAMES, UNITS, feed, make_info, status_for
-from .test_observer_timeseries import awkward_rows
+from .support import NAMES, UNITS, feed, make_info, status_for
+from .test_timeseries import awkward_rows
 
 
 def test_round_trip_is_bit_exact_and_numpy_reads_the_fields(tmp_path):

@@ -8,7 +8,7 @@ from matplotlib.image import imread
 
 from cosim_master.observers import ScanRatePlotObserver
 
-from .test_observer_support import feed, make_info, raster_rows, status_for
+from .support import feed, make_info, raster_rows, status_for
 
 
 def surface(x, y):

@@ -13,7 +13,7 @@ from cosim_master.hil.channels import (
     parse_channel_map,
 )
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "cosim_master" / "hil" / "examples"
+EXAMPLES = Path(__file__).resolve().parents[3] / "cosim_master" / "hil" / "examples"
 
 GOOD = """
 [daq]

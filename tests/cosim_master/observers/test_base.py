@@ -23,7 +23,7 @@ from cosim_master.observers import (
     scan_index,
 )
 
-from .test_observer_support import NAMES, feed, make_info, raster_rows, status_for
+from .support import NAMES, feed, make_info, raster_rows, status_for
 
 ALL = {
     "csv": lambda: TimeSeriesCsvObserver(),

@@ -9,7 +9,7 @@ import pytest
 
 from cosim_master.observers import TimeSeriesCsvObserver, read_timeseries_csv
 
-from .test_observer_support import NAMES, UNITS, feed, make_info, status_for
+from .support import NAMES, UNITS, feed, make_info, status_for
 
 
 def awkward_rows(n: int, seed: int = 0) -> np.ndarray:

@@ -9,7 +9,7 @@ from matplotlib.image import imread
 
 from cosim_master.observers import AfmImageObserver
 
-from .test_observer_support import feed, make_info, raster_rows, spiral_rows, status_for
+from .support import feed, make_info, raster_rows, spiral_rows, status_for
 
 
 def scenario_one(x, y):

@@ -9,7 +9,7 @@ import numpy as np
 
 from cosim_master.observers import ProgressObserver
 
-from .test_observer_support import feed, make_info, raster_rows, status_for
+from .support import feed, make_info, raster_rows, status_for
 
 
 class Terminal(io.StringIO):
