@@ -105,3 +105,32 @@ def test_the_whole_native_scan_is_bit_identical(build_dir: Path, tmp_path: Path)
     python, compiled = run_both(build_dir / "scenario1_native.ssp", tmp_path)
     assert python.status.reason == "scan complete" and python.status.steps > 600_000
     assert_same(python, compiled)
+
+
+@pytest.mark.parametrize("how", ["no-compiler", "bad-CC"])
+def test_without_a_compiler_the_python_loop_runs_and_says_so_in_one_line(
+        build_dir: Path, tmp_path: Path, how: str) -> None:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    if not (build_dir / "scenario1_native.ssp").exists():
+        pytest.skip("the native FMUs were not built")
+    env = {k: v for k, v in os.environ.items() if k != "CC"}
+    env["COSIM_KERNEL_CACHE"] = str(tmp_path / "cache")  # nothing compiled before
+    if how == "no-compiler":
+        env["PATH"] = str(Path(sys.executable).parent)  # python, but no gcc, no cc
+    else:
+        env["CC"] = "no-such-compiler"
+    done = subprocess.run(
+        [sys.executable, "-m", "cosim_master.cli", "run", str(build_dir / "scenario1_native.ssp"),
+         "--stop-time", "0.05", "--quiet", "--no-images", "--output-dir", str(tmp_path / "out")],
+        capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    lines = [ln for ln in done.stderr.splitlines() if "warning]" not in ln]
+    assert len(lines) == 1 and "stepping in Python instead of the compiled kernel" in lines[0]
+    assert ("no C compiler" if how == "no-compiler" else "no-such-compiler") in lines[0]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["ok"] and summary["extra"]["kernel"] == "python"
+    assert not (tmp_path / "cache").exists() or not list((tmp_path / "cache").glob("*.so"))
