@@ -1,6 +1,6 @@
 """``cosim reproduce`` with the paper's settings: every number of the README's table.
 
-One full reproduction (30 scans, 2738 s of physical time; about a minute on 2 workers
+One full reproduction (32 scans, 2802 s of physical time; about a minute on 2 workers
 with the native FMUs and the compiled kernel) serves every test of this module. Each test
 is one row of the README's table "Reproducing the paper", and asserts its numbers at the
 digits the README prints them with (:func:`tests.claims.assert_printed`), recomputed from
@@ -86,7 +86,7 @@ def full(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def runs(full: Path) -> dict[str, Run]:
     with (full / "runs.csv").open() as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 30 and all(r["status"] == "ok" for r in rows)  # README: 30 scans
+    assert len(rows) == 32 and all(r["status"] == "ok" for r in rows)  # README: 32 scans
     return {row["label"]: Run(row) for row in rows}
 
 
@@ -101,9 +101,11 @@ def verdicts(full: Path, figure: str) -> list[bool]:
 
 
 def test_the_run_is_the_readmes(full: Path, runs: dict[str, Run]) -> None:
-    """30 scans, 2738 s of physical time."""
+    """32 scans, 2802 s of physical time: 30 (2738 s) for the paper, 2 for robust_basin."""
     physical = sum(run.duration for run in runs.values())
-    assert_printed(physical, "2738", "physical time of the full reproduction (s)")
+    paper = sum(run.duration for label, run in runs.items() if not label.startswith("basin_s1:"))
+    assert_printed(physical, "2802", "physical time of the full reproduction (s)")
+    assert_printed(paper, "2738", "physical time of the paper's figures (s)")
 
 
 def test_sim1_1_every_start_converges_to_the_same_trajectory(full: Path, runs: dict) -> None:
