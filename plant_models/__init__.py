@@ -3,7 +3,8 @@
 Actuator models (:mod:`~plant_models.actuators`), LTI plumbing
 (:mod:`~plant_models.lti`), the XY and Z controllers
 (:mod:`~plant_models.controllers`), scan patterns
-(:mod:`~plant_models.scan_patterns`), sample topographies
+(:mod:`~plant_models.scan_patterns`) and the internal models their references need
+(:mod:`~plant_models.internal_models`), sample topographies
 (:mod:`~plant_models.samples`), closed-loop stability
 (:mod:`~plant_models.stability`) and the scenarios of the paper
 (:mod:`~plant_models.scenarios`).
@@ -22,10 +23,10 @@ from plant_models.actuators import (
 )
 from plant_models.controllers import (
     IntegralController,
-    InternalModel,
     InternalModelController,
     xy_controllers,
 )
+from plant_models.internal_models import InternalModel
 from plant_models.lti import DiscreteStateSpace, ModelDefinitionError, StateSpace, tf_to_ss
 from plant_models.samples import (
     BentPlane,

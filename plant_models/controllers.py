@@ -18,16 +18,13 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from plant_models.internal_models import InternalModel, ModelKind
 from plant_models.lti import StateSpace
-
-if TYPE_CHECKING:  # only for annotations: scan_patterns imports this module
-    from plant_models.scan_patterns import ScanPattern
+from plant_models.scan_patterns import ScanPattern
 
 __all__ = [
     "IntegralController",
@@ -37,58 +34,7 @@ __all__ = [
     "xy_controllers",
 ]
 
-ModelKind = Literal["notch", "double_zero"]
-_KINDS = ("notch", "double_zero")
-
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class InternalModel:
-    """One internal model ``C(s)`` at ``w = eps * base_frequency``.
-
-    ``kind="notch"`` (Example 3, eq. IMC):
-    ``C(s) = (s^2 + 2 zeta w s + w^2) / (s^2 + w^2)``.
-    ``kind="double_zero"`` (the paper's Y raster model, Section IV-A):
-    ``C(s) = (s + c w)^2 / (s^2 + w^2)``.
-
-    Parameters
-    ----------
-    kind : {"notch", "double_zero"}
-    base_frequency : float
-        Frequency at ``eps = 1`` in rad per unit of ``tau`` (e.g. ``omega_l``).
-    zeta : float
-        Notch damping of the zeros (``notch`` only), >= 0.
-    c : float
-        Zero position relative to ``w`` (``double_zero`` only), > 0.
-    """
-
-    kind: str
-    base_frequency: float
-    zeta: float = 1.0
-    c: float = 500.0
-
-    def __post_init__(self) -> None:
-        if self.kind not in _KINDS:
-            raise ValueError(f"InternalModel.kind must be one of {_KINDS}, got {self.kind!r}")
-        if not (math.isfinite(self.base_frequency) and self.base_frequency > 0.0):
-            raise ValueError("InternalModel.base_frequency must be a finite positive "
-                             f"frequency in rad per unit tau, got {self.base_frequency!r}")
-        if not (math.isfinite(self.zeta) and self.zeta >= 0.0):
-            raise ValueError(f"InternalModel.zeta must be finite and >= 0, got {self.zeta!r}")
-        if not (math.isfinite(self.c) and self.c > 0.0):
-            raise ValueError(f"InternalModel.c must be finite and > 0, got {self.c!r}")
-
-    def numerator(self, w: float) -> FloatArray:
-        """Numerator coefficients of ``C(s)`` at frequency ``w`` (descending powers)."""
-        if self.kind == "notch":
-            return np.array([1.0, 2.0 * self.zeta * w, w * w])
-        return np.array([1.0, 2.0 * self.c * w, (self.c * w) ** 2])
-
-    @staticmethod
-    def denominator(w: float) -> FloatArray:
-        """Denominator coefficients ``s^2 + w^2``."""
-        return np.array([1.0, 0.0, w * w])
 
 
 def _theta_minus_sin_over_theta(theta: float) -> float:

@@ -27,7 +27,7 @@ from typing import Any, ClassVar, overload
 import numpy as np
 from numpy.typing import NDArray
 
-from plant_models.controllers import InternalModel
+from plant_models.internal_models import InternalModel
 
 __all__ = [
     "PATTERNS",
