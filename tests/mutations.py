@@ -44,7 +44,7 @@ def _controller_gain() -> None:
 
 def _daq_ignores_noise() -> None:
     """The virtual DAQ process gets no noise, while the DAQ reports the noise asked for."""
-    from cosim_master.hil.sim import SimDaq
+    from cosim_master.hil.virtual.process_driver import SimDaq
 
     def start(self: Any) -> None:
         quiet = replace(self.channel_map, inputs=tuple(

@@ -27,7 +27,7 @@ CAUGHT_BY = {
     "controller-gain-1e-10": ["tests/fmus/test_native_components.py::"
                               "test_xy_controller_replays_the_recorded_scenario"],
     # impairments checked by their effect, not by the settings echoed back
-    "daq-ignores-noise": ["tests/cosim_master/hil/test_runner.py::"
+    "daq-ignores-noise": ["tests/cosim_master/hil/test_session.py::"
                           "test_noise_quantisation_and_latency_have_their_effect"],
     # each sweep row is its own point's run (the old rel=0.2 let swapped points through)
     "sweep-points-swapped": ["tests/cosim_master/sweep/test_sweep_run.py::"

@@ -8,12 +8,17 @@ This package's one job is the HIL master, which is the ordinary master (one
 - :mod:`.driver`: the DAQ driver interface every backend implements;
 - :mod:`.daq_component`: a driver as a master :class:`~cosim_master.component.Component`;
 - :mod:`.pacing`: wall-clock and hardware-clock pacers, timing statistics;
-- :mod:`.sim`, :mod:`.sim_process`, :mod:`.exchange`, :mod:`.virtual_daq`,
-  :mod:`.sim_plant`: the ``sim`` backend, a virtual DAQ with the plant in its own process;
+- :mod:`.deadlines`: the rate check before the first step and the verdict after the last;
+- :mod:`.backends`: the names ``--daq`` takes and the driver each makes;
+- :mod:`.virtual`: the virtual DAQ (``sim``: the plant in its own process);
 - :mod:`.nidaq`: the ``nidaqmx`` backend (NI devices; ``nidaqmx`` imported on use);
 - :mod:`.loops`: fitting a scenario to the hardware (which loops it closes);
-- :mod:`.observers`: deferred result writing and the timing report;
-- :mod:`.runner`: ``cosim hil``.
+- :mod:`.recorder`: the HIL recorder: result writing deferred until after the paced
+  loop, and the timing report;
+- :mod:`.session`: one ``cosim hil`` run, composed (:func:`run_hil`);
+- :mod:`.command`: the ``cosim hil`` command line;
+- :mod:`.bench`: the round trips and rates this machine holds (``python -m
+  cosim_master.hil.bench``).
 
 Nothing here imports ``nidaqmx`` until that backend opens.
 """
@@ -30,9 +35,9 @@ _WHERE = {
     "DaqDriver": "driver", "DaqError": "driver",
     "HilLoops": "loops", "HilPlan": "loops", "plan_hil": "loops",
     "ExternalClockPacer": "pacing", "TimingStats": "pacing", "WallClockPacer": "pacing",
-    "HilOptions": "runner", "HilResult": "runner", "run_hil": "runner",
-    "SimDaq": "sim", "SimOptions": "sim",
-    "FmuPlantSource": "sim_plant", "ModelPlantSource": "sim_plant",
+    "HilOptions": "session", "HilResult": "session", "run_hil": "session",
+    "SimOptions": "virtual.options", "SimDaq": "virtual.process_driver",
+    "FmuPlantSource": "virtual.plants", "ModelPlantSource": "virtual.plants",
 }
 
 __all__ = sorted(_WHERE)

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .exchange import CMD, SAMPLE, WAITING, Exchange
+from .virtual.shared_memory import CMD, SAMPLE, WAITING, Exchange
 
 __all__ = ["exchange_round_trip", "machine_stalls", "main", "rate_sweep"]
 
@@ -160,8 +160,8 @@ def rate_sweep(ssp: Path, rates: list[float], seconds: float = 10.0,
     (``held`` says whether its late steps stayed under 0.1 %, the default verdict).
     """
     from .loops import HilLoops
-    from .runner import HilOptions, run_hil
-    from .sim import SimOptions
+    from .session import HilOptions, run_hil
+    from .virtual.process_driver import SimOptions
 
     rows = []
     for rate in rates:

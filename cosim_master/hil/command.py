@@ -1,9 +1,9 @@
 """The ``cosim hil`` command line: its options, and turning them into :class:`HilOptions`.
 
 This module's one job is the command-line surface of the HIL master. It imports only
-``argparse``, ``sys`` (and the ``--live`` option, standard library only) at module
-level, so that building the ``cosim`` parser stays cheap; the runner is imported when the
-command runs.
+``argparse``, ``sys``, the ``--live`` option and the backend names of
+:mod:`~cosim_master.hil.backends` (standard library only) at module level, so that
+building the ``cosim`` parser stays cheap; the session is imported when the command runs.
 """
 
 from __future__ import annotations
@@ -15,13 +15,15 @@ from typing import Any
 
 from cosim_master.live.command import add_live_argument, live_view
 
+from .backends import DAQ_BACKENDS, VIRTUAL_BACKENDS
+
 __all__ = ["add_hil_arguments", "hil_command", "options_from_args"]
 
 
 def add_hil_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``cosim hil``."""
     p.add_argument("ssp", type=Path, help="the .ssp file or an unpacked SSP folder")
-    p.add_argument("--daq", choices=("sim", "nidaqmx"), default="sim",
+    p.add_argument("--daq", choices=DAQ_BACKENDS, default=DAQ_BACKENDS[0],
                    help="DAQ backend: sim (a virtual DAQ running the plant in its own "
                    "process, default) or nidaqmx (an NI device)")
     p.add_argument("--channels", type=Path, default=None, metavar="FILE",
@@ -120,8 +122,8 @@ def options_from_args(args: argparse.Namespace) -> Any:
 
     from .daq_component import DeadlinePolicy
     from .loops import HilLoops
-    from .runner import HilOptions
-    from .sim import SimOptions
+    from .session import HilOptions
+    from .virtual.options import SimOptions
 
     noise_volts = 0.0
     noise: dict[str, float] = {}
@@ -136,7 +138,7 @@ def options_from_args(args: argparse.Namespace) -> Any:
             noise[name.strip()] = number
         else:
             noise_volts = number
-    if args.daq != "sim":
+    if args.daq not in VIRTUAL_BACKENDS:
         given = [flag for flag, value, default in (
             ("--quantisation-bits", args.quantisation_bits, None), ("--noise", args.noise, []),
             ("--latency", args.latency, 0), ("--deadline", args.deadline, None),
@@ -180,7 +182,7 @@ def _exit_after_hang(status: Any) -> None:
 
 def hil_command(args: argparse.Namespace) -> int:
     """``cosim hil``: run, print how it ended; exit status 0 if it ended normally."""
-    from .runner import run_hil
+    from .session import run_hil
 
     options = options_from_args(args)
     with live_view(args.live) as live:

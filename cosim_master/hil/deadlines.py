@@ -22,8 +22,8 @@ from typing import Any
 from cosim_master.errors import ScenarioError
 from cosim_master.observers.base import RunStatus
 
-from .exchange import PING, PONG, WAITING
 from .pacing import WallClockPacer
+from .virtual.shared_memory import PING, PONG, WAITING
 
 __all__ = ["check_rate", "judge", "warm_up"]
 

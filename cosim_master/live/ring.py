@@ -19,7 +19,7 @@ view's process inherits the descriptor)::
 
 Ordering: the rows are written before the count that publishes them and read after
 seeing it, and the count is read again after the copy to detect overwritten rows. That
-relies on the total store order of x86-64 (as :mod:`cosim_master.hil.exchange` does).
+relies on the total store order of x86-64 (as :mod:`cosim_master.hil.virtual.shared_memory` does).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 /* The virtual DAQ natively: the master's side as a table component, and the loop of the
- * virtual-DAQ process (cosim_master/hil/sim_process.py and virtual_daq.py do the same in
- * Python; the two are bit-identical). */
+ * virtual-DAQ process (cosim_master/hil/virtual/process.py and signal_path.py do the same
+ * in Python; the two are bit-identical). */
 #define _GNU_SOURCE
 #include "kernel.h"
 
@@ -123,7 +123,7 @@ int ck_vdaq_step(ck_run *r, ck_component *c, double h)
 
 /* -- the process's loop ---------------------------------------------------------------- */
 
-/* As virtual_daq.Converter.__call__ (round half to even, as Python's round). */
+/* As signal_path.Converter.__call__ (round half to even, as Python's round). */
 static double convert(ck_converter *cv, double value, double noise_volts)
 {
     double v = (value - cv->offset) / cv->scale + noise_volts;
@@ -166,7 +166,7 @@ static int step_daq(ck_serve *s, int late)
         }
         s->pipe_head = (s->pipe_head + 1) % s->latency;
     }
-    /* The plant, as sim_plant._FmuPlant.step: inputs, step (plant, then Z), outputs. */
+    /* The plant, as plants._FmuPlant.step: inputs, step (plant, then Z), outputs. */
     for (i = 0; i < s->n_plant_in; i++)
         pr->bus[s->plant_in_slot[i]] = applied[s->plant_from_dac[i]];
     {
@@ -203,7 +203,7 @@ static void safe_registers(ck_serve *s)
             s->dac[i] = convert(&s->dac_conv[i], s->safe_value[i], 0.0);
 }
 
-/* As sim_process._run: wait for each command, step, publish; return for control. */
+/* As process._run: wait for each command, step, publish; return for control. */
 int ck_vdaq_serve(ck_serve *s)
 {
     int64_t *header = s->header;

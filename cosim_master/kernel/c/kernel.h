@@ -151,9 +151,9 @@ typedef struct {
 } ck_run;
 
 /* -- the virtual DAQ ------------------------------------------------------------------
- * The shared block of cosim_master/hil/exchange.py: an int64 header (CMD, SAMPLE, MISSES,
- * RUN, REQUEST, WAITING, WATCHDOG, PING, PONG), an int32 futex word, float64 values (ORIGIN, PERIOD,
- * DEADLINE), the command, the sample. Sequence numbers are published with release stores
+ * The shared block of cosim_master/hil/virtual/shared_memory.py: an int64 header (CMD,
+ * SAMPLE, MISSES, RUN, REQUEST, WAITING, WATCHDOG, PING, PONG), an int32 futex word, float64
+ * values (ORIGIN, PERIOD, DEADLINE), the command, the sample. Sequence numbers are published with release stores
  * and read with acquire loads, so the exchange is correct on any CPU, not only x86.
  */
 enum { CK_CMD = 0, CK_SAMPLE = 1, CK_MISSES = 2, CK_RUN = 3, CK_REQUEST = 4, CK_WAITING = 5,
@@ -202,7 +202,7 @@ typedef struct {
 enum { CK_SERVE_REQUEST = 1, CK_SERVE_PARENT_GONE = 2, CK_SERVE_NOISE = 3,
        CK_SERVE_PLANT = 4, CK_SERVE_WATCHDOG = 5 };
 
-/* The virtual-DAQ process's loop: DAC, latency, plant FMUs, noise, ADC (virtual_daq.py). */
+/* The virtual-DAQ process's loop: DAC, latency, plant FMUs, noise, ADC (hil/virtual/signal_path.py). */
 typedef struct {
     int64_t *header;
     int32_t *word;

@@ -1,13 +1,13 @@
 """The ``sim`` backend: a virtual DAQ that runs the plant in a separate process.
 
 This module's one job is the master side of the virtual DAQ: it spawns the process
-(:mod:`cosim_master.hil.sim_process`), exchanges one command and one sample per step
-through shared memory (:mod:`cosim_master.hil.exchange`), paces the steps with a
+(:mod:`cosim_master.hil.virtual.process`), exchanges one command and one sample per step
+through shared memory (:mod:`cosim_master.hil.virtual.shared_memory`), paces the steps with a
 :class:`~cosim_master.hil.pacing.WallClockPacer` whose origin is the virtual sample clock,
 and turns every way the process can fail (an error, death, silence) into a
 :class:`~cosim_master.hil.driver.DaqError` that says what happened.
 
-What it adds to the plant, as real I/O does (see :mod:`cosim_master.hil.virtual_daq`):
+What it adds to the plant, as real I/O does (see :mod:`cosim_master.hil.virtual.signal_path`):
 DAC/ADC quantisation (``bits`` over each channel's range), sensor noise, a fixed latency of
 whole samples, and a deadline: the command of step ``k`` must reach the DAQ by the sample
 instant ``origin + k * period`` plus ``deadline`` (one period by default), else the DAC
@@ -27,15 +27,18 @@ import subprocess
 import sys
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
 
-from .channels import ChannelMap
-from .driver import DaqError
-from .exchange import (
+from ..channels import ChannelMap
+from ..driver import DaqError
+from ..pacing import WallClockPacer
+from .options import SimOptions, noisy_channel_map, settings_report, signal_path_config
+from .plants import FmuPlantSource, ModelPlantSource
+from .shared_memory import (
     CMD,
     DEADLINE,
     MISSES,
@@ -48,97 +51,8 @@ from .exchange import (
     WATCHDOG,
     Exchange,
 )
-from .pacing import WallClockPacer
-from .sim_plant import FmuPlantSource, ModelPlantSource
 
 __all__ = ["SimDaq", "SimOptions"]
-
-
-@dataclass(frozen=True)
-class SimOptions:
-    """What the virtual DAQ emulates.
-
-    Parameters
-    ----------
-    plant : FmuPlantSource or ModelPlantSource, optional
-        The plant; ``None`` until the HIL runner fills in the scenario's plant FMU.
-    bits : int, optional
-        ADC and DAC resolution of every channel; 0: ideal; None: each channel's ``bits``
-        from the map (ideal where it has none).
-    noise_volts : float
-        RMS noise at every ADC terminal, V.
-    noise : Mapping
-        RMS noise per signal in its unit, replacing the map's ``noise``.
-    latency : int
-        Whole samples by which the plant sees the commands late.
-    deadline : float, optional
-        How long after its sample instant a command may arrive, s; None: one period;
-        ``math.inf``: never late (misses are then impossible: for exact comparisons).
-    seed : int, optional
-        Noise seed (None: fresh entropy).
-    real_time_factor : float
-        Simulated seconds per wall-clock second (1: real time; 0.5: half speed).
-    start_timeout : float
-        Seconds to wait for the process to start and initialise its plant.
-    answer_timeout : float, optional
-        Seconds to wait for one sample before declaring the process hung; None: 2 s or
-        1000 periods, whichever is longer.
-    catch_up : bool
-        After a stall, run the missed steps back to back (absolute schedule) instead of
-        moving on to the next clock edge as a DAQ's sample clock does (default).
-    kernel : {"compiled", "python"}
-        The process's loop: compiled (no Python per step; for a plant of FMUs) or Python.
-    watchdog : float, optional
-        Seconds without a command after which the virtual DAQ drives its outputs to the
-        safe state by itself, as a hardware watchdog does (the run then fails, naming it);
-        0 turns it off. None: 10 ms (a master that hangs, an FMU stuck in ``doStep``,
-        leaves the AFM retracted within that time), off with ``deadline = inf`` (the mode
-        for exact comparisons, where a stall of the machine must change nothing).
-    spin : float, optional
-        Seconds the virtual DAQ spins waiting for a command before it sleeps in a futex;
-        None: two periods, so that it spins through a normal step and sleeps only when
-        the master stalls or is idle. Waking a futex sleeper costs about 40 us on the
-        development VM (an idle vCPU), spinning 2 us; 0 sleeps at once, which frees a
-        core for other work on a busy machine at the price of those 40 us per step.
-    """
-
-    plant: FmuPlantSource | ModelPlantSource | None = None
-    bits: int | None = None
-    noise_volts: float = 0.0
-    noise: Mapping[str, float] = field(default_factory=dict)
-    latency: int = 0
-    deadline: float | None = None
-    seed: int | None = 0
-    real_time_factor: float = 1.0
-    start_timeout: float = 60.0
-    answer_timeout: float | None = None
-    spin: float | None = None
-    catch_up: bool = False
-    watchdog: float | None = None
-    kernel: str = "compiled"
-
-    def __post_init__(self) -> None:
-        problems = []
-        if self.bits is not None and not 0 <= self.bits <= 32:
-            problems.append(f"quantisation bits must be 0 (ideal) to 32, not {self.bits}")
-        if not (math.isfinite(self.noise_volts) and self.noise_volts >= 0):
-            problems.append(f"noise must be a finite RMS >= 0 V, not {self.noise_volts}")
-        for name, value in self.noise.items():
-            if not (math.isfinite(value) and value >= 0):
-                problems.append(f"noise of {name} must be a finite RMS >= 0, not {value}")
-        if self.latency < 0:
-            problems.append(f"latency must be >= 0 samples, not {self.latency}")
-        if self.deadline is not None and not self.deadline > 0:
-            problems.append(f"deadline must be > 0 s, not {self.deadline}")
-        if not (math.isfinite(self.real_time_factor) and self.real_time_factor > 0):
-            problems.append(f"real-time factor must be > 0, not {self.real_time_factor}")
-        if self.spin is not None and not self.spin >= 0:
-            problems.append(f"spin must be >= 0 s, not {self.spin}")
-        if self.watchdog is not None and not (math.isfinite(self.watchdog) and
-                                              self.watchdog >= 0):
-            problems.append(f"watchdog must be a time >= 0 s (0: off), not {self.watchdog}")
-        if problems:
-            raise ValueError("; ".join(problems))
 
 
 class SimDaq:
@@ -160,24 +74,14 @@ class SimDaq:
     def __init__(self, channel_map: ChannelMap, h: float, options: SimOptions | None = None,
                  *, t0: float = 0.0) -> None:
         options = options or SimOptions()
-        unknown = [s for s in options.noise if s not in channel_map.input_signals]
-        if unknown:
-            raise ValueError(f"noise given for {unknown}, which the channel map "
-                             f"({channel_map.source}) does not read; it reads "
-                             f"{list(channel_map.input_signals)}")
-        if options.noise:
-            channel_map = replace(channel_map, inputs=tuple(
-                replace(c, noise=options.noise.get(c.signal, c.noise))
-                for c in channel_map.inputs))
-        self.channel_map = channel_map
+        self.channel_map = noisy_channel_map(channel_map, options)
         self.options = options
         self.h = float(h)
         self.t0 = t0
         self.period = self.h / options.real_time_factor
-        self.deadline = self.period if options.deadline is None else options.deadline
+        self.deadline = options.deadline_after(self.period)
         self.spin = options.spin if options.spin is not None else 2 * self.period
-        self.watchdog = (options.watchdog if options.watchdog is not None else
-                         0.0 if math.isinf(self.deadline) else 0.01)
+        self.watchdog = options.watchdog_for(self.deadline)
         self.written = tuple(c.signal for c in channel_map.outputs if c.constant is None)
         self.pacer = WallClockPacer(self.period, on_start=self._on_origin,
                                     catch_up=options.catch_up)
@@ -227,7 +131,7 @@ class SimDaq:
             self._conn = Connection(os.dup(mine.fileno()))
             mine.close()
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "cosim_master.hil.sim_process", str(theirs.fileno()),
+                [sys.executable, "-m", "cosim_master.hil.virtual.process", str(theirs.fileno()),
                  str(self._ex.fd), str(n_in), str(n_out)],
                 pass_fds=(theirs.fileno(), self._ex.fd), close_fds=True)
             self.pid = self._proc.pid
@@ -245,11 +149,9 @@ class SimDaq:
         """Build the plant in the process and publish the sample at ``t0``."""
         if self._plant is None:
             raise DaqError("virtual DAQ: no plant source (an FMU or plant_models) was given")
-        config = {"channel_map": self.channel_map, "plant": self._plant, "h": self.h,
-                  "t0": self.t0, "bits": self.options.bits,
-                  "noise_volts": self.options.noise_volts, "latency": self.options.latency,
-                  "seed": self.options.seed, "spin": self.spin, "watchdog": self.watchdog,
-                  "kernel": self.options.kernel}
+        config = {**signal_path_config(self.channel_map, self._plant, self.h, self.t0,
+                                       self.options),
+                  "spin": self.spin, "watchdog": self.watchdog, "kernel": self.options.kernel}
         self._conn.send(("start", config))
         self._expect("started", self.options.start_timeout)
         self._started = True
@@ -387,17 +289,10 @@ class SimDaq:
 
     def report(self) -> dict[str, Any]:
         """What the virtual DAQ did: settings, misses, saturations, the final registers."""
-        o = self.options
         return {
             "backend": "sim",
             "plant": self._plant.describe() if self._plant is not None else None,
-            "channels": self.channel_map.source,
-            "quantisation_bits": o.bits,
-            "noise_volts": o.noise_volts,
-            "noise": {c.signal: c.noise for c in self.channel_map.inputs if c.noise},
-            "latency_samples": o.latency,
-            "deadline_s": self.deadline if math.isfinite(self.deadline) else None,
-            "real_time_factor": o.real_time_factor,
+            **settings_report(self.channel_map, self.options, self.deadline),
             "deadline_misses": self.deadline_misses,
             "safe_state": self._safe,
             "process": {k: v for k, v in self._final.items() if k != "deadline_misses"},

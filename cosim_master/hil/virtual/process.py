@@ -2,14 +2,14 @@
 
 This module's one job is the loop of the child process the ``sim`` backend spawns. It
 waits for the master's command of step ``k``, checks it against the sample clock's
-deadline, steps the :class:`~cosim_master.hil.virtual_daq.VirtualDaq`, and publishes the
+deadline, steps the :class:`~cosim_master.hil.virtual.signal_path.VirtualDaq`, and publishes the
 sample of step ``k + 1``; control messages (start, safe state, close) come over a pipe.
 
 Waiting for a command it spins for ``spin`` s, then sleeps in the futex of the exchange
-(see :mod:`cosim_master.hil.exchange` for why); when it finds itself preempted while
+(see :mod:`cosim_master.hil.virtual.shared_memory` for why); when it finds itself preempted while
 spinning (an oversubscribed machine, where spinning starves the master) it sleeps at once
 for the next 10000 steps. With the compiled kernel and a plant of FMUs the loop runs in C
-(:mod:`cosim_master.hil.native_serve`: no Python per step), bit-identical to this one. A
+(:mod:`cosim_master.hil.virtual.compiled_serve`: no Python per step), bit-identical to this one. A
 watchdog drives the outputs to the safe state when no command came for ``watchdog`` s, as
 hardware does; warm-up round trips (``PING``) are answered while waiting. It ignores SIGINT
 and SIGTERM: Ctrl-C reaches the whole process group, and it is the master that decides
@@ -28,7 +28,7 @@ import traceback
 from multiprocessing.connection import Connection
 from typing import Any
 
-from .exchange import (
+from .shared_memory import (
     CMD,
     DEADLINE,
     MISSES,
@@ -112,23 +112,16 @@ def main(conn: Connection, shm_fd: int, n_in: int, n_out: int) -> None:
 
 
 def _build(config: dict[str, Any]) -> Any:
-    from .sim_plant import make_plant
-    from .virtual_daq import VirtualDaq
+    from .signal_path import build_virtual_daq
 
-    cmap = config["channel_map"]
-    written = [c.signal for c in cmap.outputs if c.constant is None]
-    plant = make_plant(config["plant"], cmap.input_signals, written, config["h"],
-                       config.get("t0", 0.0))
-    return VirtualDaq(plant, cmap, config["h"], bits=config.get("bits"),
-                      noise_volts=config.get("noise_volts", 0.0),
-                      latency=config.get("latency", 0), seed=config.get("seed", 0))
+    return build_virtual_daq(config)
 
 
 def _native_serve(ex: Exchange, daq: Any, parent: int, spin: float, watchdog: float) -> Any:
     """The compiled loop over this process's plant FMUs, or None (then Python steps)."""
     from cosim_master.kernel import compiled_kernel
 
-    from .native_serve import NativeServe
+    from .compiled_serve import NativeServe
 
     lib = compiled_kernel()
     if lib is None or not NativeServe.supports(daq):
@@ -256,6 +249,6 @@ def _describe(exc: BaseException) -> str:
 
 
 if __name__ == "__main__":
-    # python -m cosim_master.hil.sim_process FD SHM_FD N_IN N_OUT (started by SimDaq.open)
+    # python -m cosim_master.hil.virtual.process FD SHM_FD N_IN N_OUT (started by SimDaq.open)
     _fd, _shm_fd, _n_in, _n_out = sys.argv[1:5]
     main(Connection(int(_fd)), int(_shm_fd), int(_n_in), int(_n_out))

@@ -3,11 +3,11 @@
 This module's one job is to compose the HIL master from the library's parts, as
 ``cosim run`` composes the co-simulation: load the SSP and apply overrides, fit it to the
 channel map and the loops the hardware closes (:func:`~cosim_master.hil.loops.plan_hil`),
-make the DAQ driver (``sim`` or ``nidaqmx``), let ``build_run`` put a
+make the DAQ driver (:mod:`~cosim_master.hil.backends`), let ``build_run`` put a
 :class:`~cosim_master.hil.daq_component.DaqComponent` where the plant FMU was, pace the
 execution with the driver's clock (``RunOptions.pacer``), and record: the standard
 results (``timeseries.csv``, images, plot, ``summary.json``), written after the loop from
-the raw rows (:class:`~cosim_master.hil.observers.DeferredObservers`), plus ``timing``
+the raw rows (:class:`~cosim_master.hil.recorder.DeferredObservers`), plus ``timing``
 and ``daq`` in ``summary.json``. There is no second master: the same ``Execution`` steps,
 ends every component (the DAQ to its safe state) and finishes every observer whatever
 ends the run; Ctrl-C and SIGTERM stop it at the next step boundary.
@@ -21,7 +21,7 @@ import sys
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,18 +33,16 @@ from cosim_master.options import RunOptions
 from cosim_master.output_lock import OutputLock
 from cosim_master.overrides import apply_overrides
 from cosim_master.scan_run import ScanRun, build_run
-from cosim_master.scenario import Scenario
 from cosim_master.ssp_loader import load
 
-from .channels import ChannelMap, default_channel_map, load_channel_map
+from .backends import channel_map_for, make_driver
 from .daq_component import DaqComponent, DeadlinePolicy
 from .deadlines import check_rate, judge
 from .loops import HilLoops, HilPlan, plan_hil
-from .observers import DeferredObservers, TimingObserver
-from .sim import SimDaq, SimOptions
-from .sim_plant import MODEL_SCENARIOS, FmuPlantSource, ModelPlantSource
+from .recorder import DeferredObservers, TimingObserver
+from .virtual.options import SimOptions
 
-__all__ = ["HilOptions", "HilResult", "make_driver", "run_hil"]
+__all__ = ["HilOptions", "HilResult", "run_hil"]
 
 
 @dataclass(frozen=True)
@@ -54,9 +52,9 @@ class HilOptions:
     Parameters
     ----------
     daq : {"sim", "nidaqmx"}
-        Backend.
+        Backend (see :mod:`cosim_master.hil.backends`).
     channels : Path, optional
-        Channel map; the ``sim`` backend defaults to ``examples/channels_sim.toml``.
+        Channel map; the virtual backends default to ``examples/channels_sim.toml``.
     loops : HilLoops
         The replaced component and the loops the hardware closes.
     zero_unmeasured : tuple of str
@@ -174,7 +172,7 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None, *,
     if h is None or not h > 0:
         raise ScenarioError(f"{scenario.path.name}: no communication step size (give "
                             "--step-size)")
-    cmap = _channel_map(options)
+    cmap = channel_map_for(options.daq, options.channels)
     plan = plan_hil(scenario, cmap, options.loops, zero_unmeasured=options.zero_unmeasured,
                     backend=options.daq)
     driver = make_driver(options, plan, scenario, h)
@@ -248,61 +246,6 @@ def run_hil(ssp: str | Path, options: HilOptions | None = None, *,
             status = execution.run(observers, preflight=preflight, judge=verdict)
         return HilResult(status=guarded.status(status), output_dir=out,
                          report=timing.result or report(), plan=plan)
-
-
-def make_driver(options: HilOptions, plan: HilPlan, scenario: Scenario, h: float) -> Any:
-    """The DAQ driver of ``options.daq`` for ``plan`` (not opened)."""
-    if options.daq == "sim":
-        sim = replace(options.sim, kernel=options.kernel)
-        if sim.plant is None:
-            sim = replace(sim, plant=_sim_plant(options, plan, scenario))
-        try:
-            return SimDaq(plan.channel_map, h, sim, t0=scenario.experiment.start_time)
-        except ValueError as exc:
-            raise ScenarioError(f"--daq sim: {exc}") from None
-    if options.daq == "nidaqmx":
-        if options.sim.real_time_factor != 1.0:
-            raise ScenarioError("--real-time-factor: real hardware runs in real time (1.0)")
-        from .driver import DaqError
-        from .nidaq import NidaqDriver
-
-        try:
-            return NidaqDriver(plan.channel_map, h, timeout=options.timeout,
-                               hardware_timed=not options.software_timed)
-        except DaqError as exc:
-            raise ScenarioError(str(exc)) from None
-    raise ScenarioError(f"--daq must be sim or nidaqmx, not {options.daq!r}")
-
-
-def _channel_map(options: HilOptions) -> ChannelMap:
-    if options.channels is not None:
-        return load_channel_map(options.channels)
-    if options.daq == "sim":
-        return default_channel_map()
-    raise ScenarioError(f"--daq {options.daq} needs --channels FILE (see "
-                        "cosim_master/hil/examples/channels_nidaq.toml)")
-
-
-def _sim_plant(options: HilOptions, plan: HilPlan, scenario: Scenario
-               ) -> FmuPlantSource | ModelPlantSource:
-    spec = options.sim_plant
-    loops = options.loops
-    if spec == "models" or spec.startswith("models:"):
-        name = spec.partition(":")[2] or "scenario_one"
-        # Checked here: the process would only find out after the master has set up.
-        if name not in MODEL_SCENARIOS:
-            raise ScenarioError(f"--sim-plant {spec}: plant_models scenario must be one of "
-                                f"{', '.join(MODEL_SCENARIOS)}, not {name!r}")
-        return ModelPlantSource(name, closes_z=loops.hardware_closes_z)
-    fmu = scenario.component(loops.plant).source if spec == "ssp" else Path(spec)
-    if not fmu.exists() or (fmu.suffix != ".fmu" and not fmu.is_dir()):
-        raise ScenarioError(f"--sim-plant {spec}: expected 'ssp', 'models[:scenario]' or "
-                            "an existing plant .fmu")
-    z_fmu = z_params = None
-    if loops.hardware_closes_z:
-        z_spec = next(c for c in plan.removed if c.name == loops.z_controller)
-        z_fmu, z_params = z_spec.source, plan.removed_parameters(loops.z_controller)
-    return FmuPlantSource(fmu=fmu, z_controller=z_fmu, z_parameters=z_params or {})
 
 
 @contextmanager

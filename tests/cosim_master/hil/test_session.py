@@ -22,11 +22,12 @@ import pytest
 
 from cosim_master.cli import main
 from cosim_master.errors import ComponentError
-from cosim_master.hil import runner as runner_module
+from cosim_master.hil import session as session_module
 from cosim_master.hil.daq_component import DeadlinePolicy
 from cosim_master.hil.loops import HilLoops
-from cosim_master.hil.runner import HilOptions, HilResult, run_hil
-from cosim_master.hil.sim import SimDaq, SimOptions
+from cosim_master.hil.session import HilOptions, HilResult, run_hil
+from cosim_master.hil.virtual import process_driver
+from cosim_master.hil.virtual.process_driver import SimDaq, SimOptions
 from cosim_master.observers import read_timeseries
 from tests.claims import assert_printed
 from tests.cosim_master.hil.machine import OtherLoad
@@ -62,7 +63,7 @@ class _Recorded(SimDaq):
 @pytest.fixture
 def recorded(monkeypatch: pytest.MonkeyPatch) -> list[SimDaq]:
     _Recorded.made = []
-    monkeypatch.setattr(runner_module, "SimDaq", _Recorded)
+    monkeypatch.setattr(process_driver, "SimDaq", _Recorded)
     return _Recorded.made
 
 
@@ -315,7 +316,7 @@ def test_killing_the_virtual_daq_ends_the_run_with_the_data_kept(
 def test_an_error_in_a_component_ends_in_the_safe_state(
         scenario1: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    real_build = runner_module.build_run
+    real_build = session_module.build_run
 
     class FailingAfterHalfASecond:
         """The scan generator, called back from the kernel, failing at t = 0.5 s."""
@@ -339,7 +340,7 @@ def test_an_error_in_a_component_ends_in_the_safe_state(
         comps["scan_generator"] = FailingAfterHalfASecond(comps["scan_generator"])
         return run
 
-    monkeypatch.setattr(runner_module, "build_run", build_with_a_failing_scan_generator)
+    monkeypatch.setattr(session_module, "build_run", build_with_a_failing_scan_generator)
     result = run_hil(scenario1, HilOptions(stop_time=2.0, output_dir=tmp_path, images=False,
                                            sim=NO_WATCHDOG, **RELAXED,
                                            record=("xy_controller.u_x", "xy_controller.u_y")))
@@ -444,7 +445,7 @@ class TestCommandLine:
     def test_nidaqmx_without_the_driver_fails_clearly(self, scenario1: Path, tmp_path: Path,
                                                       capsys: Any) -> None:
         pytest.importorskip("nidaqmx")
-        examples = Path(runner_module.__file__).parent / "examples"
+        examples = Path(session_module.__file__).parent / "examples"
         code = main(["hil", str(scenario1), "--daq", "nidaqmx", "--channels",
                      str(examples / "channels_nidaq.toml"), "--hardware-closes-z",
                      "--zero-unmeasured", "grad_x", "--stop-time", "0.01", "--no-images",

@@ -1,4 +1,4 @@
-"""Observers of a real-time run: keep the loop light, add the timing to ``summary.json``.
+"""The HIL recorder: keep the paced loop light, write the results and the timing after it.
 
 This module's one job is what the HIL master does differently from ``cosim run`` with
 results, and why:
@@ -12,7 +12,7 @@ results, and why:
     run`` writes, and memory stays flat. If the process is killed outright, the rows so
     far are still in ``recorded_rows.f64`` (float64, row-major; ``recorded_rows.json``
     describes the run), and :func:`replay_directory` turns them into the results (there
-    is no ``cosim`` command for it: ``python -c "from cosim_master.hil.observers import
+    is no ``cosim`` command for it: ``python -c "from cosim_master.hil.recorder import
     replay_directory as r; print(r('RESULTS_FOLDER'))"``).
 :class:`TimingObserver`
     After the summary is written, adds ``timing`` (rates, lateness percentiles, deadline

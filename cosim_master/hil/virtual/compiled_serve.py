@@ -1,7 +1,8 @@
 """The virtual-DAQ process's loop in compiled code: :class:`NativeServe` over ``ck_vdaq_serve``.
 
-This module's one job is to hand the process's :class:`~cosim_master.hil.virtual_daq.VirtualDaq`
-(its DAC and ADC converters, latency pipeline, noise and plant FMUs) to the kernel, which
+This module's one job is to hand the process's
+:class:`~cosim_master.hil.virtual.signal_path.VirtualDaq` (its DAC and ADC converters,
+latency pipeline, noise and plant FMUs) to the kernel, which
 then waits for each command, steps and publishes the sample with no Python per step, and
 to take its state back whenever the kernel returns: for a control message (safe state,
 close), when the noise block is used up (the next block comes from the same NumPy
@@ -24,7 +25,7 @@ import numpy as np
 from cosim_master.kernel import binding as b
 from cosim_master.kernel.compiled_loop import fmu_entry
 
-from .exchange import PONG, REQUEST, Exchange
+from .shared_memory import PONG, REQUEST, Exchange
 
 __all__ = ["NativeServe"]
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim_master.hil.observers import (
+from cosim_master.hil.recorder import (
     RAW_NAME,
     DeferredObservers,
     TimingObserver,

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cosim_master.hil.channels import ChannelSpec, default_channel_map, parse_channel_map
-from cosim_master.hil.sim_plant import ModelPlantSource, make_plant
-from cosim_master.hil.virtual_daq import Converter, VirtualDaq
+from cosim_master.hil.virtual.plants import ModelPlantSource, make_plant
+from cosim_master.hil.virtual.signal_path import Converter, VirtualDaq
 
 SPEC = ChannelSpec(signal="p_z", direction="input", channel="x", low=-10.0, high=10.0,
                    scale=25.0, offset=3.0, unit="nm")

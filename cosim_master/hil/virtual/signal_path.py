@@ -12,7 +12,7 @@ independent of processes and clocks (so it is tested in-process):
   master that runs late for a while thus drives the plant one sample late, not open loop;
 - **latency**: the plant sees the DAC value of ``latency`` steps earlier (one step is
   what a hardware-timed single-point output adds: a write is output on the next clock);
-- **plant**: one step of the :class:`~cosim_master.hil.sim_plant.SimPlant`;
+- **plant**: one step of the :class:`~cosim_master.hil.virtual.plants.SimPlant`;
 - **ADC**: each plant output becomes volts, gets Gaussian sensor noise (the channel's
   ``noise`` in signal units plus ``noise_volts`` at the terminal, independent, seeded),
   saturates, is quantised like the DAC, and is converted back.
@@ -25,15 +25,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from .channels import ChannelMap, ChannelSpec
-from .sim_plant import SimPlant
+from ..channels import ChannelMap, ChannelSpec
+from .plants import SimPlant, make_plant
 
-__all__ = ["Converter", "VirtualDaq"]
+__all__ = ["Converter", "VirtualDaq", "build_virtual_daq"]
 
 _NOISE_BLOCK = 4096
 
@@ -206,3 +206,23 @@ class VirtualDaq:
                           if c.saturated},
             "lsb_volts": {c.spec.signal: c.lsb for c in (*self._adc, *self._dac) if c.lsb},
         }
+
+
+def build_virtual_daq(config: Mapping[str, Any]) -> VirtualDaq:
+    """The signal path and its plant from a configuration.
+
+    ``config`` is :func:`~cosim_master.hil.virtual.options.signal_path_config`'s (the
+    ``sim`` process builds from it).
+
+    Raises
+    ------
+    ValueError
+        If the plant lacks a signal of the channel map, or a setting is out of range.
+    """
+    cmap = config["channel_map"]
+    written = [c.signal for c in cmap.outputs if c.constant is None]
+    plant = make_plant(config["plant"], cmap.input_signals, written, config["h"],
+                       config.get("t0", 0.0))
+    return VirtualDaq(plant, cmap, config["h"], bits=config.get("bits"),
+                      noise_volts=config.get("noise_volts", 0.0),
+                      latency=config.get("latency", 0), seed=config.get("seed", 0))
