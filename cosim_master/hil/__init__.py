@@ -10,7 +10,8 @@ This package's one job is the HIL master, which is the ordinary master (one
 - :mod:`.pacing`: wall-clock and hardware-clock pacers, timing statistics;
 - :mod:`.deadlines`: the rate check before the first step and the verdict after the last;
 - :mod:`.backends`: the names ``--daq`` takes and the driver each makes;
-- :mod:`.virtual`: the virtual DAQ (``sim``: the plant in its own process);
+- :mod:`.virtual`: the virtual DAQ (``sim``: the plant in its own process;
+  ``sim-inprocess``: the same signal path in the master's process);
 - :mod:`.nidaq`: the ``nidaqmx`` backend (NI devices; ``nidaqmx`` imported on use);
 - :mod:`.loops`: fitting a scenario to the hardware (which loops it closes);
 - :mod:`.recorder`: the HIL recorder: result writing deferred until after the paced
@@ -37,6 +38,7 @@ _WHERE = {
     "ExternalClockPacer": "pacing", "TimingStats": "pacing", "WallClockPacer": "pacing",
     "HilOptions": "session", "HilResult": "session", "run_hil": "session",
     "SimOptions": "virtual.options", "SimDaq": "virtual.process_driver",
+    "InProcessDaq": "virtual.inprocess_driver",
     "FmuPlantSource": "virtual.plants", "ModelPlantSource": "virtual.plants",
 }
 

@@ -7,6 +7,8 @@ simulated plant), the channel map each defaults to, and :func:`make_driver`, whi
 
 - ``sim``: :class:`~cosim_master.hil.virtual.process_driver.SimDaq`, the plant in a
   process of its own behind shared memory;
+- ``sim-inprocess``: :class:`~cosim_master.hil.virtual.inprocess_driver.InProcessDaq`, the
+  same signal path stepped in the master's process;
 - ``nidaqmx``: :class:`~cosim_master.hil.nidaq.NidaqDriver`, an NI device.
 
 The names are plain constants at module level (the drivers are imported on use), so that
@@ -32,21 +34,23 @@ if TYPE_CHECKING:
 __all__ = ["DAQ_BACKENDS", "VIRTUAL_BACKENDS", "channel_map_for", "make_driver"]
 
 # What --daq takes; the first is the default.
-DAQ_BACKENDS = ("sim", "nidaqmx")
+DAQ_BACKENDS = ("sim", "sim-inprocess", "nidaqmx")
 # The backends that simulate the plant (and take the virtual DAQ's options).
-VIRTUAL_BACKENDS = ("sim",)
+VIRTUAL_BACKENDS = ("sim", "sim-inprocess")
 
 
 def make_driver(options: HilOptions, plan: HilPlan, scenario: Scenario, h: float) -> Any:
     """The DAQ driver of ``options.daq`` for ``plan`` (not opened)."""
     if options.daq in VIRTUAL_BACKENDS:
+        from .virtual.inprocess_driver import InProcessDaq
         from .virtual.process_driver import SimDaq
 
         sim = replace(options.sim, kernel=options.kernel)
         if sim.plant is None:
             sim = replace(sim, plant=_sim_plant(options, plan, scenario))
+        driver = SimDaq if options.daq == "sim" else InProcessDaq
         try:
-            return SimDaq(plan.channel_map, h, sim, t0=scenario.experiment.start_time)
+            return driver(plan.channel_map, h, sim, t0=scenario.experiment.start_time)
         except ValueError as exc:
             raise ScenarioError(f"--daq {options.daq}: {exc}") from None
     if options.daq == "nidaqmx":

@@ -25,7 +25,9 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("ssp", type=Path, help="the .ssp file or an unpacked SSP folder")
     p.add_argument("--daq", choices=DAQ_BACKENDS, default=DAQ_BACKENDS[0],
                    help="DAQ backend: sim (a virtual DAQ running the plant in its own "
-                   "process, default) or nidaqmx (an NI device)")
+                   "process, default), sim-inprocess (the same virtual DAQ stepped in "
+                   "this process: for development and debugging, not a timing test) or "
+                   "nidaqmx (an NI device)")
     p.add_argument("--channels", type=Path, default=None, metavar="FILE",
                    help="channel map (TOML; see cosim_master/hil/examples/); sim default: "
                    "examples/channels_sim.toml")
@@ -35,7 +37,7 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zero-unmeasured", action="append", default=[], metavar="SIGNAL",
                    help="report this plant output as 0 (repeatable): for simulation-only "
                    "truths like grad_x that the scenario connects but its adapter ignores")
-    g = p.add_argument_group("virtual DAQ (--daq sim)")
+    g = p.add_argument_group("virtual DAQ (--daq sim, sim-inprocess)")
     g.add_argument("--sim-plant", default="ssp", metavar="SOURCE",
                    help="plant behind the virtual DAQ: ssp (the scenario's plant FMU, "
                    "default), PATH.fmu, or models[:scenario_one] (plant_models directly)")
@@ -149,6 +151,13 @@ def options_from_args(args: argparse.Namespace) -> Any:
         if given:
             raise ScenarioError(f"{', '.join(given)}: only for the virtual DAQ (--daq sim); "
                                 f"a real DAQ (--daq {args.daq}) has its own")
+    elif args.daq != "sim":
+        given = [flag for flag, value in (("--sim-spin", args.sim_spin),
+                                          ("--watchdog", args.watchdog)) if value is not None]
+        if given:
+            raise ScenarioError(f"{', '.join(given)}: only for the virtual DAQ in its own "
+                                f"process (--daq sim); --daq {args.daq} has no process to "
+                                "spin or to make the outputs safe while the master hangs")
     try:
         sim = SimOptions(bits=args.quantisation_bits, noise_volts=noise_volts, noise=noise,
                          latency=args.latency, deadline=args.deadline, seed=args.seed,

@@ -98,7 +98,7 @@ def plan_hil(scenario: Scenario, channel_map: ChannelMap, loops: HilLoops | None
     loops : HilLoops, optional
     zero_unmeasured : sequence of str
         Plant outputs the DAQ does not read but the scenario connects, to report as 0.0.
-    backend : {"sim", "nidaqmx"}
+    backend : {"sim", "sim-inprocess", "nidaqmx"}
 
     Returns
     -------

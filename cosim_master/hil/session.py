@@ -51,7 +51,7 @@ class HilOptions:
 
     Parameters
     ----------
-    daq : {"sim", "nidaqmx"}
+    daq : {"sim", "sim-inprocess", "nidaqmx"}
         Backend (see :mod:`cosim_master.hil.backends`).
     channels : Path, optional
         Channel map; the virtual backends default to ``examples/channels_sim.toml``.
@@ -60,7 +60,7 @@ class HilOptions:
     zero_unmeasured : tuple of str
         Plant outputs the scenario connects but the DAQ cannot read, reported as 0.
     sim : SimOptions
-        Virtual-DAQ settings (``sim`` backend).
+        Virtual-DAQ settings (``sim`` and ``sim-inprocess`` backends).
     sim_plant : str
         ``"ssp"`` (the scenario's plant FMU), a path to a plant ``.fmu``, or
         ``"models[:scenario_one]"`` (``plant_models`` directly).

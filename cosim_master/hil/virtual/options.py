@@ -1,9 +1,10 @@
-"""What the virtual DAQ emulates: its settings and what a driver derives from them.
+"""What the virtual DAQ emulates, shared by its two drivers (own process and in-process).
 
 This module's one job is :class:`SimOptions` (the settings and their checks) and what the
 two drivers derive from them alike: the channel map with the per-signal noise applied, the
 deadline, the watchdog and the configuration the signal path is built from
-(:func:`cosim_master.hil.virtual.signal_path.build_virtual_daq`), in one place.
+(:func:`cosim_master.hil.virtual.signal_path.build_virtual_daq`), so that ``--daq sim``
+and ``--daq sim-inprocess`` run the very same DAC, latency, plant, noise and ADC.
 """
 
 from __future__ import annotations
@@ -140,7 +141,8 @@ def signal_path_config(channel_map: ChannelMap, plant: FmuPlantSource | ModelPla
                        h: float, t0: float, options: SimOptions) -> dict[str, Any]:
     """What :func:`~cosim_master.hil.virtual.signal_path.build_virtual_daq` builds from.
 
-    Picklable: the ``sim`` driver sends it to its process.
+    Picklable: the ``sim`` driver sends it to its process, the in-process driver builds
+    from it directly.
     """
     return {"channel_map": channel_map, "plant": plant, "h": h, "t0": t0,
             "bits": options.bits, "noise_volts": options.noise_volts,

@@ -212,7 +212,7 @@ def build_virtual_daq(config: Mapping[str, Any]) -> VirtualDaq:
     """The signal path and its plant from a configuration.
 
     ``config`` is :func:`~cosim_master.hil.virtual.options.signal_path_config`'s (the
-    ``sim`` process builds from it).
+    ``sim`` process and the in-process driver build from the same one).
 
     Raises
     ------

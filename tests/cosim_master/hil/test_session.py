@@ -463,7 +463,8 @@ def test_help_lists_the_hil_options(capsys: Any) -> None:
         main(["hil", "--help"])
     assert exit_.value.code == 0
     text = capsys.readouterr().out
-    for option in ("--daq {sim,nidaqmx}", "--channels FILE", "--hardware-closes-z",
+    for option in ("--daq {sim,sim-inprocess,nidaqmx}", "--channels FILE",
+                   "--hardware-closes-z",
                    "--quantisation-bits N", "--noise RMS|SIGNAL=RMS", "--latency N",
                    "--deadline-policy {continue,stop}", "--stop-time", "--scans",
                    "--sim-plant SOURCE", "--zero-unmeasured SIGNAL"):
