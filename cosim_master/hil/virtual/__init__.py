@@ -5,6 +5,7 @@ This package's one job is the virtual DAQ backends of ``cosim hil``, one concept
 - :mod:`.options`: :class:`SimOptions`, what the virtual DAQ emulates (both backends);
 - :mod:`.plants`: the plant behind it, the scenario's FMU or ``plant_models`` directly;
 - :mod:`.signal_path`: DAC, deadline, latency, plant, noise and ADC, one step at a time;
+- :mod:`.base_driver`: what the two drivers share (settings, plant, clock, report);
 - :mod:`.process_driver`: ``--daq sim``, the master's side of the plant's own process;
 - :mod:`.process`: that process's loop (``python -m cosim_master.hil.virtual.process``);
 - :mod:`.shared_memory`: the block and futex the two processes exchange through;

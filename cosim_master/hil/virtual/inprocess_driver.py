@@ -19,23 +19,20 @@ hangs (``--step-timeout`` still ends the run).
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from ..channels import ChannelMap
 from ..driver import DaqError
-from ..pacing import WallClockPacer
-from .options import SimOptions, noisy_channel_map, settings_report, signal_path_config
-from .plants import FmuPlantSource, ModelPlantSource
+from .base_driver import VirtualDriverBase
+from .options import SimOptions, signal_path_config
 from .signal_path import VirtualDaq, build_virtual_daq
 
 __all__ = ["InProcessDaq"]
 
 
-class InProcessDaq:
+class InProcessDaq(VirtualDriverBase):
     """The virtual DAQ in the master's process (see the module docstring).
 
     Parameters
@@ -55,21 +52,11 @@ class InProcessDaq:
 
     def __init__(self, channel_map: ChannelMap, h: float, options: SimOptions | None = None,
                  *, t0: float = 0.0) -> None:
-        options = options or SimOptions()
-        self.channel_map = noisy_channel_map(channel_map, options)
-        self.options = options
-        self.h = float(h)
-        self.t0 = t0
-        self.period = self.h / options.real_time_factor
-        self.deadline = options.deadline_after(self.period)
-        self.written = tuple(c.signal for c in self.channel_map.outputs if c.constant is None)
         # The sample clock's origin, as the sim process sees it: set by the Python pacer
         # (on_start) or written by the kernel's pacer (origin_out), also after a skip.
         self._clock = np.zeros(1)
-        self.pacer = WallClockPacer(self.period, on_start=self._on_origin,
-                                    catch_up=options.catch_up)
+        super().__init__(channel_map, h, options, t0=t0)
         self.pacer.origin_out = self._clock
-        self._plant = options.plant
         self._daq: VirtualDaq | None = None
         self._sample = np.zeros(len(self.channel_map.inputs))
         self._k = 0
@@ -78,17 +65,6 @@ class InProcessDaq:
         self._safe: dict[str, Any] | None = None
         self._final: dict[str, Any] = {}
         self._closed = False
-
-    # -- configuration ---------------------------------------------------------------------
-    def set_plant_parameters(self, values: Mapping[str, Any]) -> None:
-        """Give the plant FMU the scenario's parameter values (before :meth:`start`)."""
-        if isinstance(self._plant, FmuPlantSource):
-            self._plant = replace(self._plant, parameters=dict(values))
-
-    @property
-    def plant(self) -> FmuPlantSource | ModelPlantSource | None:
-        """The plant source the signal path runs."""
-        return self._plant
 
     # -- life cycle --------------------------------------------------------------------------
     def open(self) -> None:
@@ -173,9 +149,7 @@ class InProcessDaq:
         final = self._final or ({**self._daq.report(), "registers": self._daq.registers()}
                                 if self._daq is not None else {})
         return {
-            "backend": self.backend,
-            "plant": self._plant.describe() if self._plant is not None else None,
-            **settings_report(self.channel_map, self.options, self.deadline),
+            **self._report_head(),
             "deadline_misses": self.deadline_misses,
             "safe_state": self._safe,
             "signal_path": final,

@@ -17,7 +17,7 @@ from typing import Any
 from ..channels import ChannelMap
 from .plants import FmuPlantSource, ModelPlantSource
 
-__all__ = ["SimOptions", "noisy_channel_map", "settings_report", "signal_path_config"]
+__all__ = ["SimOptions", "noisy_channel_map", "signal_path_config"]
 
 
 @dataclass(frozen=True)
@@ -148,16 +148,3 @@ def signal_path_config(channel_map: ChannelMap, plant: FmuPlantSource | ModelPla
             "bits": options.bits, "noise_volts": options.noise_volts,
             "latency": options.latency, "seed": options.seed}
 
-
-def settings_report(channel_map: ChannelMap, options: SimOptions,
-                    deadline: float) -> dict[str, Any]:
-    """The emulated settings as both drivers report them (``summary.json``'s ``daq``)."""
-    return {
-        "channels": channel_map.source,
-        "quantisation_bits": options.bits,
-        "noise_volts": options.noise_volts,
-        "noise": {c.signal: c.noise for c in channel_map.inputs if c.noise},
-        "latency_samples": options.latency,
-        "deadline_s": deadline if math.isfinite(deadline) else None,
-        "real_time_factor": options.real_time_factor,
-    }

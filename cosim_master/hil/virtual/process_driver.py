@@ -26,8 +26,6 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Mapping
-from dataclasses import replace
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -35,9 +33,8 @@ import numpy as np
 
 from ..channels import ChannelMap
 from ..driver import DaqError
-from ..pacing import WallClockPacer
-from .options import SimOptions, noisy_channel_map, settings_report, signal_path_config
-from .plants import FmuPlantSource, ModelPlantSource
+from .base_driver import VirtualDriverBase
+from .options import SimOptions, signal_path_config
 from .shared_memory import (
     CMD,
     DEADLINE,
@@ -55,7 +52,7 @@ from .shared_memory import (
 __all__ = ["SimDaq", "SimOptions"]
 
 
-class SimDaq:
+class SimDaq(VirtualDriverBase):
     """The virtual DAQ (see the module docstring).
 
     Parameters
@@ -73,21 +70,12 @@ class SimDaq:
 
     def __init__(self, channel_map: ChannelMap, h: float, options: SimOptions | None = None,
                  *, t0: float = 0.0) -> None:
-        options = options or SimOptions()
-        self.channel_map = noisy_channel_map(channel_map, options)
-        self.options = options
-        self.h = float(h)
-        self.t0 = t0
-        self.period = self.h / options.real_time_factor
-        self.deadline = options.deadline_after(self.period)
+        super().__init__(channel_map, h, options, t0=t0)
+        options = self.options
         self.spin = options.spin if options.spin is not None else 2 * self.period
         self.watchdog = options.watchdog_for(self.deadline)
-        self.written = tuple(c.signal for c in channel_map.outputs if c.constant is None)
-        self.pacer = WallClockPacer(self.period, on_start=self._on_origin,
-                                    catch_up=options.catch_up)
         self._answer_timeout = (options.answer_timeout if options.answer_timeout is not None
                                 else max(2.0, 1000 * self.period))
-        self._plant = options.plant
         self._ex: Exchange | None = None
         self._proc: Any = None
         self._conn: Any = None
@@ -98,17 +86,6 @@ class SimDaq:
         self._final: dict[str, Any] = {}
         self._said: str | None = None
         self.pid: int | None = None
-
-    # -- configuration ---------------------------------------------------------------------
-    def set_plant_parameters(self, values: Mapping[str, Any]) -> None:
-        """Give the plant FMU the scenario's parameter values (before :meth:`start`)."""
-        if isinstance(self._plant, FmuPlantSource):
-            self._plant = replace(self._plant, parameters=dict(values))
-
-    @property
-    def plant(self) -> FmuPlantSource | ModelPlantSource | None:
-        """The plant source the process runs."""
-        return self._plant
 
     # -- life cycle --------------------------------------------------------------------------
     def open(self) -> None:
@@ -290,9 +267,7 @@ class SimDaq:
     def report(self) -> dict[str, Any]:
         """What the virtual DAQ did: settings, misses, saturations, the final registers."""
         return {
-            "backend": "sim",
-            "plant": self._plant.describe() if self._plant is not None else None,
-            **settings_report(self.channel_map, self.options, self.deadline),
+            **self._report_head(),
             "deadline_misses": self.deadline_misses,
             "safe_state": self._safe,
             "process": {k: v for k, v in self._final.items() if k != "deadline_misses"},
