@@ -170,16 +170,6 @@ class TestInternalModelController:
         with pytest.raises((ValueError, TypeError), match=match):
             InternalModelController(*args)
 
-    @pytest.mark.parametrize(("kwargs", "match"), [
-        ({"kind": "lead", "base_frequency": 1.0}, "kind must be one of"),
-        ({"kind": "notch", "base_frequency": 0.0}, "base_frequency must be"),
-        ({"kind": "notch", "base_frequency": 1.0, "zeta": -1.0}, "zeta"),
-        ({"kind": "double_zero", "base_frequency": 1.0, "c": 0.0}, "c must be"),
-    ], ids=["kind", "frequency", "zeta", "c"])
-    def test_bad_internal_models(self, kwargs, match):
-        with pytest.raises(ValueError, match=match):
-            InternalModel(**kwargs)
-
 
 class TestXYControllersForPatterns:
     def test_raster(self):

@@ -1,4 +1,4 @@
-"""The internal models sit below both scan patterns and controllers: no import cycle."""
+"""Internal models: checked on construction, and below both patterns and controllers."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 import plant_models
+from plant_models.internal_models import InternalModel
 
 PACKAGE = Path(plant_models.__file__).parent
 
@@ -29,6 +30,16 @@ def test_the_dependency_runs_one_way(module: str, never: set[str]) -> None:
 
 def test_the_public_names_stay_where_they_were() -> None:
     from plant_models.controllers import InternalModel as from_controllers
-    from plant_models.internal_models import InternalModel
 
     assert plant_models.InternalModel is InternalModel is from_controllers
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"kind": "lead", "base_frequency": 1.0}, "kind must be one of"),
+    ({"kind": "notch", "base_frequency": 0.0}, "base_frequency must be"),
+    ({"kind": "notch", "base_frequency": 1.0, "zeta": -1.0}, "zeta"),
+    ({"kind": "double_zero", "base_frequency": 1.0, "c": 0.0}, "c must be"),
+], ids=["kind", "frequency", "zeta", "c"])
+def test_bad_internal_models(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        InternalModel(**kwargs)
