@@ -59,11 +59,13 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
                    help="after a stall run the missed steps back to back (absolute "
                    "schedule) instead of moving on to the next clock edge as a DAQ does")
     g.add_argument("--sim-spin", type=float, default=None, metavar="S",
-                   help="the virtual DAQ spins this long for a command, then sleeps in a "
+                   help="--daq sim: the virtual DAQ's process spins this long for a "
+                   "command, then sleeps in a "
                    "futex (default two steps; 0 frees a core on a busy machine, at about "
                    "40 us per step)")
     g.add_argument("--watchdog", type=float, default=None, metavar="S",
-                   help="no command for S s drives the outputs safe, as a hardware watchdog "
+                   help="--daq sim: no command for S s drives the outputs safe, as a "
+                   "hardware watchdog "
                    "does (default 0.01; off with --deadline inf; 0: off)")
     g = p.add_argument_group("deadlines")
     g.add_argument("--max-late-fraction", type=float, default=0.001, metavar="F",

@@ -65,7 +65,7 @@ class HilOptions:
         ``"ssp"`` (the scenario's plant FMU), a path to a plant ``.fmu``, or
         ``"models[:scenario_one]"`` (``plant_models`` directly).
     policy : DeadlinePolicy, optional
-        On deadline misses; default: continue and count with ``sim``, stop after 10 misses
+        On deadline misses; default: continue and count with a virtual DAQ, stop after 10 misses
         in a row (safe state) with ``nidaqmx``.
     overrides : tuple of str
         ``-p component.variable=value``.
