@@ -161,7 +161,7 @@ def rate_sweep(ssp: Path, rates: list[float], seconds: float = 10.0,
     """
     from .loops import HilLoops
     from .session import HilOptions, run_hil
-    from .virtual.process_driver import SimOptions
+    from .virtual.options import SimOptions
 
     rows = []
     for rate in rates:

@@ -35,17 +35,9 @@ __all__ = ["InProcessDaq"]
 class InProcessDaq(VirtualDriverBase):
     """The virtual DAQ in the master's process (see the module docstring).
 
-    Parameters
-    ----------
-    channel_map : ChannelMap
-        Active channels; ``truth`` inputs are allowed (the plant is simulated).
-    h : float
-        Communication step in s (the plant's step).
-    options : SimOptions
-        As for the ``sim`` backend; ``spin``, ``watchdog``, ``start_timeout``,
-        ``answer_timeout`` and ``kernel`` concern its process and are not used.
-    t0 : float
-        Start time of the plant.
+    Parameters as :class:`~cosim_master.hil.virtual.base_driver.VirtualDriverBase`; of the
+    options, ``spin``, ``watchdog``, ``start_timeout``, ``answer_timeout`` and ``kernel``
+    concern the ``sim`` process and are not used.
     """
 
     backend = "sim-inprocess"

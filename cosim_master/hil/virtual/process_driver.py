@@ -49,21 +49,13 @@ from .shared_memory import (
     Exchange,
 )
 
-__all__ = ["SimDaq", "SimOptions"]
+__all__ = ["SimDaq"]
 
 
 class SimDaq(VirtualDriverBase):
-    """The virtual DAQ (see the module docstring).
+    """The virtual DAQ with the plant in its own process (see the module docstring).
 
-    Parameters
-    ----------
-    channel_map : ChannelMap
-        Active channels; ``truth`` inputs are allowed (the plant is simulated).
-    h : float
-        Communication step in s (the plant's step).
-    options : SimOptions
-    t0 : float
-        Start time of the plant.
+    Parameters as :class:`~cosim_master.hil.virtual.base_driver.VirtualDriverBase`.
     """
 
     backend = "sim"

@@ -18,8 +18,9 @@ import pytest
 from cosim_master.cli import main
 from cosim_master.hil.bench import machine_stalls
 from cosim_master.hil.channels import default_channel_map
+from cosim_master.hil.virtual.options import SimOptions
 from cosim_master.hil.virtual.plants import FmuPlantSource
-from cosim_master.hil.virtual.process_driver import SimDaq, SimOptions
+from cosim_master.hil.virtual.process_driver import SimDaq
 from cosim_master.hil.virtual.shared_memory import WATCHDOG
 from cosim_master.kernel import compiled_kernel
 from cosim_master.observers import read_timeseries

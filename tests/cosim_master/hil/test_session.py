@@ -27,7 +27,8 @@ from cosim_master.hil.daq_component import DeadlinePolicy
 from cosim_master.hil.loops import HilLoops
 from cosim_master.hil.session import HilOptions, HilResult, run_hil
 from cosim_master.hil.virtual import process_driver
-from cosim_master.hil.virtual.process_driver import SimDaq, SimOptions
+from cosim_master.hil.virtual.options import SimOptions
+from cosim_master.hil.virtual.process_driver import SimDaq
 from cosim_master.observers import read_timeseries
 from tests.claims import assert_printed
 from tests.cosim_master.hil.machine import OtherLoad

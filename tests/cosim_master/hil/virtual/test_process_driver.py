@@ -17,8 +17,9 @@ import pytest
 from cosim_master.hil.channels import default_channel_map
 from cosim_master.hil.driver import DaqError
 from cosim_master.hil.virtual import process as sim_process
+from cosim_master.hil.virtual.options import SimOptions
 from cosim_master.hil.virtual.plants import ModelPlantSource, make_plant
-from cosim_master.hil.virtual.process_driver import SimDaq, SimOptions
+from cosim_master.hil.virtual.process_driver import SimDaq
 from cosim_master.hil.virtual.shared_memory import CMD, SAMPLE, Exchange
 
 H = 1e-4
