@@ -1,9 +1,9 @@
 """The ``cosim hil`` command line: its options, and turning them into :class:`HilOptions`.
 
 This module's one job is the command-line surface of the HIL master. It imports only
-``argparse``, ``sys`` (and the ``--live`` option, standard library only) at module
-level, so that building the ``cosim`` parser stays cheap; the runner is imported when the
-command runs.
+``argparse``, ``sys``, the ``--live`` option and the backend names of
+:mod:`~cosim_master.hil.backends` (standard library only) at module level, so that
+building the ``cosim`` parser stays cheap; the session is imported when the command runs.
 """
 
 from __future__ import annotations
@@ -15,15 +15,19 @@ from typing import Any
 
 from cosim_master.live.command import add_live_argument, live_view
 
+from .backends import DAQ_BACKENDS, VIRTUAL_BACKENDS
+
 __all__ = ["add_hil_arguments", "hil_command", "options_from_args"]
 
 
 def add_hil_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``cosim hil``."""
     p.add_argument("ssp", type=Path, help="the .ssp file or an unpacked SSP folder")
-    p.add_argument("--daq", choices=("sim", "nidaqmx"), default="sim",
+    p.add_argument("--daq", choices=DAQ_BACKENDS, default=DAQ_BACKENDS[0],
                    help="DAQ backend: sim (a virtual DAQ running the plant in its own "
-                   "process, default) or nidaqmx (an NI device)")
+                   "process, default), sim-inprocess (the same virtual DAQ stepped in "
+                   "this process: for development and debugging, not a timing test) or "
+                   "nidaqmx (an NI device)")
     p.add_argument("--channels", type=Path, default=None, metavar="FILE",
                    help="channel map (TOML; see cosim_master/hil/examples/); sim default: "
                    "examples/channels_sim.toml")
@@ -33,7 +37,7 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zero-unmeasured", action="append", default=[], metavar="SIGNAL",
                    help="report this plant output as 0 (repeatable): for simulation-only "
                    "truths like grad_x that the scenario connects but its adapter ignores")
-    g = p.add_argument_group("virtual DAQ (--daq sim)")
+    g = p.add_argument_group("virtual DAQ (--daq sim, sim-inprocess)")
     g.add_argument("--sim-plant", default="ssp", metavar="SOURCE",
                    help="plant behind the virtual DAQ: ssp (the scenario's plant FMU, "
                    "default), PATH.fmu, or models[:scenario_one] (plant_models directly)")
@@ -55,11 +59,13 @@ def add_hil_arguments(p: argparse.ArgumentParser) -> None:
                    help="after a stall run the missed steps back to back (absolute "
                    "schedule) instead of moving on to the next clock edge as a DAQ does")
     g.add_argument("--sim-spin", type=float, default=None, metavar="S",
-                   help="the virtual DAQ spins this long for a command, then sleeps in a "
+                   help="--daq sim: the virtual DAQ's process spins this long for a "
+                   "command, then sleeps in a "
                    "futex (default two steps; 0 frees a core on a busy machine, at about "
                    "40 us per step)")
     g.add_argument("--watchdog", type=float, default=None, metavar="S",
-                   help="no command for S s drives the outputs safe, as a hardware watchdog "
+                   help="--daq sim: no command for S s drives the outputs safe, as a "
+                   "hardware watchdog "
                    "does (default 0.01; off with --deadline inf; 0: off)")
     g = p.add_argument_group("deadlines")
     g.add_argument("--max-late-fraction", type=float, default=0.001, metavar="F",
@@ -120,8 +126,8 @@ def options_from_args(args: argparse.Namespace) -> Any:
 
     from .daq_component import DeadlinePolicy
     from .loops import HilLoops
-    from .runner import HilOptions
-    from .sim import SimOptions
+    from .session import HilOptions
+    from .virtual.options import SimOptions
 
     noise_volts = 0.0
     noise: dict[str, float] = {}
@@ -136,7 +142,7 @@ def options_from_args(args: argparse.Namespace) -> Any:
             noise[name.strip()] = number
         else:
             noise_volts = number
-    if args.daq != "sim":
+    if args.daq not in VIRTUAL_BACKENDS:
         given = [flag for flag, value, default in (
             ("--quantisation-bits", args.quantisation_bits, None), ("--noise", args.noise, []),
             ("--latency", args.latency, 0), ("--deadline", args.deadline, None),
@@ -147,6 +153,13 @@ def options_from_args(args: argparse.Namespace) -> Any:
         if given:
             raise ScenarioError(f"{', '.join(given)}: only for the virtual DAQ (--daq sim); "
                                 f"a real DAQ (--daq {args.daq}) has its own")
+    elif args.daq != "sim":
+        given = [flag for flag, value in (("--sim-spin", args.sim_spin),
+                                          ("--watchdog", args.watchdog)) if value is not None]
+        if given:
+            raise ScenarioError(f"{', '.join(given)}: only for the virtual DAQ in its own "
+                                f"process (--daq sim); --daq {args.daq} has no process to "
+                                "spin or to make the outputs safe while the master hangs")
     try:
         sim = SimOptions(bits=args.quantisation_bits, noise_volts=noise_volts, noise=noise,
                          latency=args.latency, deadline=args.deadline, seed=args.seed,
@@ -180,7 +193,7 @@ def _exit_after_hang(status: Any) -> None:
 
 def hil_command(args: argparse.Namespace) -> int:
     """``cosim hil``: run, print how it ended; exit status 0 if it ended normally."""
-    from .runner import run_hil
+    from .session import run_hil
 
     options = options_from_args(args)
     with live_view(args.live) as live:
