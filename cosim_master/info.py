@@ -30,6 +30,9 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
                        "step_size": sc.experiment.step_size},
         "components": [], "connections": [str(c) for c in sc.connections],
         "signals": {role: str(ref) for role, ref in sc.signals.items()},
+        "scan_settings": {name: {"value": s.value.value, "unit": s.value.unit,
+                                 "components": list(s.components)}
+                          for name, s in sc.shared_settings.items()},
     }
     lines = [f"scenario {sc.name}  ({sc.path})"]
     if sc.description:
@@ -37,6 +40,11 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
     e = sc.experiment
     lines.append(f"experiment: start {e.start_time} s, stop {e.stop_time} s, "
                  f"step {e.step_size} s")
+    if sc.shared_settings:
+        lines.append("scan settings (declared once, set in every component that has them):")
+        for name, setting in sc.shared_settings.items():
+            lines.append(f"  {name} = {setting.value.value} {setting.value.unit or ''}  -> "
+                         + ", ".join(setting.components))
     for spec in sc.components:
         variables = component_variables(spec.source)
         comp: dict[str, Any] = {"name": spec.name, "fmu": spec.source.name, "parameters": [],
@@ -47,6 +55,8 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
                 given = spec.parameters.get(v.name)
                 value = given.value if given is not None else v.start
                 source = "scenario" if given is not None else "FMU default"
+                if spec.name in getattr(sc.shared_settings.get(v.name), "components", ()):
+                    source = "scan setting"  # listed once above
                 comp["parameters"].append({"name": v.name, "type": v.type, "value": value,
                                            "unit": v.unit, "source": source,
                                            "description": v.description})

@@ -3,8 +3,12 @@
 ``-p variable=value`` (no component) sets that parameter in every component that
 has it: the scan settings (``n_lines``, ``line_period``, ``scan_size``, ``pattern``)
 live in the scan generator, the XY controller and the adapter alike and must agree.
-A scenario whose components disagree on one of them, from its files or from the
-overrides, is refused (:func:`check_shared_settings`) naming both components.
+An SSP built by ``cosim build`` declares them once, as system-level parameters
+(:attr:`Scenario.shared_settings`); ``-p n_lines=50`` then sets the declaration and
+every component's copy. ``-p xy_controller.n_lines=50`` still sets that one copy only,
+so it is refused like any disagreement. A scenario whose components disagree on one
+of them (or with the declaration), from its files or from the overrides, is refused
+(:func:`check_shared_settings`) naming both sides.
 """
 
 from __future__ import annotations
@@ -43,6 +47,12 @@ def apply_overrides(scenario: Scenario, assignments: Sequence[str]) -> Scenario:
         if comp is not None and comp not in names:
             # Structured variable names contain dots: "a.b=1" may mean variable "a.b".
             comp, var = None, f"{comp}.{var}"
+        if comp is None and var in scenario.shared_settings:
+            declared = scenario.shared_settings[var].value
+            parsed = parse_value(declared.type, value, f"-p {text}")
+            scenario = scenario.with_shared_setting(
+                var, ParameterValue(declared.type, parsed, "command line", declared.unit))
+            continue
         targets = [comp] if comp is not None else [
             c.name for c in scenario.components
             if _settable(component_variables(c.source).get(var))]
@@ -76,7 +86,8 @@ def check_shared_settings(scenario: Scenario) -> None:
         Naming both components, their values and where each came from, and the
         ``-p`` that sets them together.
     """
-    for name in SHARED_SCAN_SETTINGS:
+    names = dict.fromkeys((*SHARED_SCAN_SETTINGS, *scenario.shared_settings))
+    for name in names:
         seen: list[tuple[str, object, str]] = []  # (component, value, origin)
         for spec in scenario.components:
             info = component_variables(spec.source).get(name)
@@ -91,16 +102,26 @@ def check_shared_settings(scenario: Scenario) -> None:
             else:
                 continue
             for other, other_value, other_origin in seen:
-                if _same(name, value, other_value):
-                    continue
-                # Suggest the value the user typed, if one side came from the command line.
-                wanted = value if origin == "command line" else other_value
-                raise ScenarioError(
-                    f"{scenario.path.name}: the shared scan setting {name!r} disagrees: "
-                    f"{other}.{name} = {other_value} ({other_origin}) but {spec.name}.{name} "
-                    f"= {value} ({origin}); every component must use the same {name}: set "
-                    f"them together with -p {name}={wanted}")
+                if not _same(name, value, other_value):
+                    _refuse(scenario, name, f"{other}.{name}", other_value, other_origin,
+                            f"{spec.name}.{name}", value, origin)
             seen.append((spec.name, value, origin))
+        declared = scenario.shared_settings.get(name)
+        if declared is not None and seen and not _same(name, declared.value.value, seen[0][1]):
+            # the copies agree among themselves but not with the declaration
+            _refuse(scenario, name, f"the scenario's {name}", declared.value.value,
+                    declared.value.origin, f"{seen[0][0]}.{name}", seen[0][1], seen[0][2])
+
+
+def _refuse(scenario: Scenario, name: str, first: str, first_value: object,
+            first_origin: str, second: str, second_value: object, second_origin: str) -> None:
+    # Suggest the value the user typed, if one side came from the command line.
+    wanted = second_value if second_origin == "command line" else first_value
+    raise ScenarioError(
+        f"{scenario.path.name}: the shared scan setting {name!r} disagrees: "
+        f"{first} = {first_value} ({first_origin}) but {second} = {second_value} "
+        f"({second_origin}); every component must use the same {name}: set them together "
+        f"with -p {name}={wanted}")
 
 
 def _same(name: str, a: object, b: object) -> bool:

@@ -19,6 +19,7 @@ __all__ = [
     "ExperimentSpec",
     "ParameterValue",
     "Scenario",
+    "SharedSetting",
     "SignalRef",
 ]
 
@@ -102,6 +103,18 @@ class SignalRef:
 
 
 @dataclass(frozen=True)
+class SharedSetting:
+    """A scan setting declared once for the whole scenario (``n_lines``, ``pattern``, ...).
+
+    The SSP declares it as a system-level parameter without a component prefix; it is
+    fanned out to every component with a parameter of that name (``components``).
+    """
+
+    value: ParameterValue
+    components: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole scenario, ready to be built into an execution."""
 
@@ -112,6 +125,10 @@ class Scenario:
     experiment: ExperimentSpec
     signals: Mapping[str, SignalRef]
     description: str = ""
+    # The scan settings declared once at system level, by name (empty for an SSP that
+    # carries them only as per-component copies).
+    shared_settings: Mapping[str, SharedSetting] = field(
+        default_factory=lambda: MappingProxyType({}))
 
     def component(self, name: str) -> ComponentSpec:
         """The component called ``name``."""
@@ -131,3 +148,12 @@ class Scenario:
                 spec = replace(spec, parameters=MappingProxyType(merged))
             specs.append(spec)
         return replace(self, components=tuple(specs))
+
+    def with_shared_setting(self, name: str, value: ParameterValue) -> Scenario:
+        """A copy with the shared setting ``name`` and every component's copy set to ``value``."""
+        setting = replace(self.shared_settings[name], value=value)
+        scenario = replace(self, shared_settings=MappingProxyType(
+            {**self.shared_settings, name: setting}))
+        for component in setting.components:
+            scenario = scenario.with_parameters(component, {name: value})
+        return scenario

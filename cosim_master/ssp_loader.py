@@ -32,6 +32,7 @@ from .scenario import (
     ExperimentSpec,
     ParameterValue,
     Scenario,
+    SharedSetting,
     SignalRef,
 )
 from .temporary import make_temporary_folder
@@ -104,22 +105,8 @@ def load(path: str | Path) -> Scenario:
                              variables[element.name])
         components.append(ComponentSpec(element.name, fmu, MappingProxyType(params)))
 
-    names = {c.name for c in components}
-    # System-level parameter bindings address variables as "component.variable".
-    for binding in system.parameterBindings:
-        for pset in binding.parameterValues:
-            for p in pset.parameters:
-                comp, _, var = (p.name or "").partition(".")
-                if comp not in names:
-                    raise ScenarioError(f"{label}: system parameter {p.name!r} names no "
-                                        "component of the system")
-                value = _check_parameter(label, comp, var, p.type, p.value, p.unit,
-                                         variables[comp], origin=f"{label}: system parameter")
-                components = [c if c.name != comp else
-                              ComponentSpec(c.name, c.source,
-                                            MappingProxyType({**c.parameters, var: value}))
-                              for c in components]
-
+    components, shared = _system_parameters(label, system.parameterBindings, components,
+                                            variables)
     declared = _check_connectors(label, tree, variables)
     connections = tuple(_connection(label, c, variables, declared)
                         for c in system.connections)
@@ -128,7 +115,8 @@ def load(path: str | Path) -> Scenario:
     return Scenario(name=ssd.name or path.stem, path=path, components=tuple(components),
                     connections=connections, experiment=experiment,
                     signals=MappingProxyType(signals),
-                    description=system.description or "")
+                    description=system.description or "",
+                    shared_settings=MappingProxyType(shared))
 
 
 def component_variables(fmu: Path) -> dict[str, VariableInfo]:
@@ -277,6 +265,52 @@ def _parameters(label: str, component: str, bindings: list, variables: dict[str,
                 params[name] = _check_parameter(label, component, name, p.type, p.value,
                                                 p.unit, variables, origin)
     return params
+
+
+def _system_parameters(label: str, bindings: list, components: list[ComponentSpec],
+                       variables: dict[str, dict[str, VariableInfo]]
+                       ) -> tuple[list[ComponentSpec], dict[str, SharedSetting]]:
+    """Apply the system-level parameters; return the components and the shared settings.
+
+    ``component.variable`` sets that one variable. A name without a component prefix is a
+    scan setting declared once for the scenario: it goes to every component with a
+    parameter of that name that has no copy of its own. The copies (what libcosim reads:
+    it applies component parameter sets only) are kept as the files give them, so that
+    :func:`~cosim_master.overrides.check_shared_settings` can refuse one that disagrees.
+    """
+    by_name = {c.name: c for c in components}
+    shared: dict[str, SharedSetting] = {}
+    for binding in bindings:
+        origin = f"{label}: {binding.source or 'inline parameter set'} of the system"
+        for pset in binding.parameterValues:
+            for p in pset.parameters:
+                comp, dot, var = (p.name or "").partition(".")
+                if dot and comp not in by_name:
+                    raise ScenarioError(f"{label}: system parameter {p.name!r} names no "
+                                        "component of the system")
+                if dot:
+                    value = _check_parameter(label, comp, var, p.type, p.value, p.unit,
+                                             variables[comp], origin=f"{label}: system "
+                                             "parameter")
+                    by_name[comp] = _with_parameter(by_name[comp], var, value)
+                    continue
+                targets = [c for c in by_name
+                           if getattr(variables[c].get(comp), "causality", None) == "parameter"]
+                if not targets:
+                    raise ScenarioError(f"{origin}: shared setting {comp!r}: no component "
+                                        f"has a parameter {comp!r}")
+                values = {c: _check_parameter(label, c, comp, p.type, p.value, p.unit,
+                                              variables[c], origin) for c in targets}
+                shared[comp] = SharedSetting(values[targets[0]], tuple(targets))
+                for c in targets:
+                    if comp not in by_name[c].parameters:
+                        by_name[c] = _with_parameter(by_name[c], comp, values[c])
+    return [by_name[c.name] for c in components], shared
+
+
+def _with_parameter(spec: ComponentSpec, name: str, value: ParameterValue) -> ComponentSpec:
+    return ComponentSpec(spec.name, spec.source,
+                         MappingProxyType({**spec.parameters, name: value}))
 
 
 def _check_binding_sources(label: str, tree: etree._Element, zf: zipfile.ZipFile) -> None:

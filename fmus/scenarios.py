@@ -156,6 +156,9 @@ class ScenarioDef:
     stop_time: float
     plant_scenario: PlantScenario
     stability: StabilityLimit
+    # The scan settings declared once for the whole scenario; the SSP writer fans each out
+    # to every component with a parameter of that name (a component's own copy must agree).
+    scan_settings: Mapping[str, Value] = field(default_factory=lambda: MappingProxyType({}))
 
     def component(self, name: str) -> ComponentDef:
         """The component called ``name``."""
@@ -321,7 +324,8 @@ def scenario(name: str) -> ScenarioDef:
                            else "adapter.eps_min",
                            "sample_period": "xy_controller.sample_period"}),
                        step_size=ps.h, stop_time=stop_time, plant_scenario=ps,
-                       stability=limit)
+                       stability=limit,
+                       scan_settings=MappingProxyType(scan_parameters(ps)))
 
 
 def scenarios() -> list[ScenarioDef]:

@@ -8,6 +8,14 @@ master reads), one ``resources/<component>.ssv`` per component bound with
 source relative to the SSD's folder, fmpy reads it from the archive; both are the
 archive root here), and the FMUs under ``resources/``.
 
+The scan settings (``ScenarioDef.scan_settings``: ``n_lines``, ``line_period``,
+``scan_size``, ``pattern``) are declared once, as system-level parameters without a
+component prefix in ``resources/scan_settings.ssv`` (``<ssd:ParameterBindings>`` of the
+system), which our master fans out to every component with a parameter of that name.
+libcosim applies component parameter sets only (its SSP parser reads no system-level
+bindings, nor connections to system connectors), so each component's ``.ssv`` also
+carries a copy, written here from the one declaration: the file runs the same in both.
+
 Every name is checked against the FMUs' model descriptions before anything is
 written: a parameter, connection or signal that names no variable of the right
 causality and type is a :class:`ScenarioDefinitionError` naming it. Parameters not
@@ -36,6 +44,7 @@ __all__ = [
     "AFM_ANNOTATION_TYPE",
     "AFM_NS",
     "OSP_NS",
+    "SCAN_SETTINGS_SSV",
     "SSC_NS",
     "SSD_NS",
     "SSV_NS",
@@ -55,6 +64,7 @@ for _prefix, _uri in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp",
     ET.register_namespace(_prefix, _uri)
 
 _FIXED_DATE = (1980, 1, 1, 0, 0, 0)
+SCAN_SETTINGS_SSV = "resources/scan_settings.ssv"
 _CONNECTOR_KINDS = ("input", "output", "parameter", "calculatedParameter")
 _GENERATOR = "afm-es-cosim fmus.ssp_writer"
 
@@ -119,6 +129,19 @@ def _validate(sc: ScenarioDef, variables: Mapping[str, Mapping[str, ModelVariabl
                 raise ScenarioDefinitionError(f"{sc.name}: component {comp.name!r} ({comp.fmu}) "
                                               f"has no parameter {name!r}")
             _check_value(sc.name, comp.name, var, value)
+    for name, value in sc.scan_settings.items():
+        owners = [c for c in sc.components
+                  if getattr(variables[c.name].get(name), "causality", None) == "parameter"]
+        if not owners:
+            raise ScenarioDefinitionError(f"{sc.name}: scan setting {name!r}: no component "
+                                          f"has a parameter {name!r}")
+        for comp in owners:
+            _check_value(sc.name, comp.name, variables[comp.name][name], value)
+            own = comp.parameters.get(name, value)
+            if own != value:
+                raise ScenarioDefinitionError(
+                    f"{sc.name}: component {comp.name!r} parameter {name!r} = {own!r} "
+                    f"disagrees with the scenario's scan setting {name} = {value!r}")
     for start, end in sc.connections:
         types = []
         for text, causality in ((start, "output"), (end, "input")):
@@ -170,6 +193,10 @@ def _ssd(sc: ScenarioDef, fmu_names: Mapping[str, str],
                       {"version": "1.0", "name": sc.name, "generationTool": _GENERATOR})
     system = ET.SubElement(root, _q(SSD_NS, "System"),
                            {"name": sc.name, "description": sc.description})
+    if sc.scan_settings:  # the schema puts the system's bindings before its elements
+        bindings = ET.SubElement(system, _q(SSD_NS, "ParameterBindings"))
+        ET.SubElement(bindings, _q(SSD_NS, "ParameterBinding"), {
+            "type": "application/x-ssp-parameter-set", "source": SCAN_SETTINGS_SSV})
     elements = ET.SubElement(system, _q(SSD_NS, "Elements"))
     used_units: set[str] = set()
     for comp in sc.components:
@@ -211,15 +238,32 @@ def _ssd(sc: ScenarioDef, fmu_names: Mapping[str, str],
 
 def _ssv(sc: ScenarioDef, comp_name: str, md: ModelDescription) -> bytes:
     comp = sc.component(comp_name)
-    root = ET.Element(_q(SSV_NS, "ParameterSet"), {"version": "1.0", "name": comp_name})
-    params = ET.SubElement(root, _q(SSV_NS, "Parameters"))
-    used_units: list[str] = []
+    values = {}
     for var in md.modelVariables:
         if var.causality != "parameter":
             continue
-        value = comp.parameters.get(var.name, None)
-        if value is None:
-            value = _start_value(var)
+        # a scan setting's copy for engines that read component parameter sets only
+        value = comp.parameters.get(var.name, sc.scan_settings.get(var.name))
+        values[var.name] = (var, _start_value(var) if value is None else value)
+    return _parameter_set(comp_name, values, [md])
+
+
+def _scan_settings_ssv(sc: ScenarioDef, mds: Mapping[str, ModelDescription]) -> bytes:
+    """The one declaration of the scan settings (types and units from the first owner)."""
+    values = {}
+    for name, value in sc.scan_settings.items():
+        var = next(v for c in sc.components for v in mds[c.name].modelVariables
+                   if v.name == name and v.causality == "parameter")
+        values[name] = (var, value)
+    return _parameter_set("scan_settings", values, list(mds.values()))
+
+
+def _parameter_set(name: str, values: Mapping[str, tuple[ModelVariable, Value]],
+                   mds: list[ModelDescription]) -> bytes:
+    root = ET.Element(_q(SSV_NS, "ParameterSet"), {"version": "1.0", "name": name})
+    params = ET.SubElement(root, _q(SSV_NS, "Parameters"))
+    used_units: list[str] = []
+    for var, value in values.values():
         p = ET.SubElement(params, _q(SSV_NS, "Parameter"), {"name": var.name})
         attrs = {"value": _format(var.type, value)}
         if var.type == "Real" and var.unit:
@@ -227,7 +271,7 @@ def _ssv(sc: ScenarioDef, comp_name: str, md: ModelDescription) -> bytes:
             if var.unit not in used_units:
                 used_units.append(var.unit)
         ET.SubElement(p, _q(SSV_NS, var.type), attrs)
-    _units(root, _q(SSV_NS, "Units"), sorted(used_units), [md])
+    _units(root, _q(SSV_NS, "Units"), sorted(used_units), mds)
     return _serialise(root)
 
 
@@ -266,6 +310,8 @@ def write_ssp(sc: ScenarioDef, fmus: Mapping[str, Path], path: Path) -> Path:
     _validate(sc, {name: _variables(md) for name, md in mds.items()})
     fmu_names = {c.name: Path(fmus[c.fmu]).name for c in sc.components}
     files: dict[str, bytes] = {"SystemStructure.ssd": _ssd(sc, fmu_names, mds)}
+    if sc.scan_settings:
+        files[SCAN_SETTINGS_SSV] = _scan_settings_ssv(sc, mds)
     for comp in sc.components:
         files[f"resources/{comp.name}.ssv"] = _ssv(sc, comp.name, mds[comp.name])
         files[f"resources/{fmu_names[comp.name]}"] = Path(fmus[comp.fmu]).read_bytes()

@@ -14,6 +14,7 @@ import sys
 import textwrap
 import zipfile
 from pathlib import Path
+from xml.etree import ElementTree
 
 import fmpy
 import pytest
@@ -22,7 +23,7 @@ from cosim_master.errors import ScenarioError
 from cosim_master.scenario import SIGNAL_ROLES
 from cosim_master.ssp_loader import load
 from fmus.scenarios import SCENARIOS, ScenarioDef, scenario
-from fmus.ssp_writer import ScenarioDefinitionError, write_ssp
+from fmus.ssp_writer import SCAN_SETTINGS_SSV, SSV_NS, ScenarioDefinitionError, write_ssp
 
 pytestmark = pytest.mark.fmu
 
@@ -92,7 +93,9 @@ def test_scenarios_differ_where_they_should(build_dir: Path) -> None:
     ("parameter", "component 'plant' (plant) has no parameter 'bent_plane_c'"),
     ("connection", "connection plant.p_q -> xy_controller.p_x: plant.p_q is not an output"),
     ("type", "component 'scan_generator' parameter 'n_lines' is Integer in the FMU, got 12.5"),
-], ids=["parameter", "connection", "type"])
+    ("scan-setting", "component 'xy_controller' parameter 'n_lines' = 60 disagrees with the "
+                     "scenario's scan setting n_lines = 100"),
+], ids=["parameter", "connection", "type", "scan-setting"])
 def test_writer_refuses_a_definition_that_does_not_match_the_fmus(
         build_dir: Path, definitions: dict[str, ScenarioDef], tmp_path: Path, change: str,
         match: str) -> None:
@@ -104,6 +107,10 @@ def test_writer_refuses_a_definition_that_does_not_match_the_fmus(
     elif change == "type":
         i = [c.name for c in comps].index("scan_generator")
         comps[i] = dataclasses.replace(comps[i], parameters={"n_lines": 12.5})
+    elif change == "scan-setting":
+        i = [c.name for c in comps].index("xy_controller")
+        comps[i] = dataclasses.replace(comps[i], parameters={**comps[i].parameters,
+                                                             "n_lines": 60})
     connections = sd.connections
     if change == "connection":
         connections = (("plant.p_q", "xy_controller.p_x"), *connections[1:])
@@ -115,6 +122,48 @@ def test_writer_refuses_a_definition_that_does_not_match_the_fmus(
     with pytest.raises(ScenarioDefinitionError, match=re.escape(match)):
         write_ssp(bad, fmus, tmp_path / "bad.ssp")
     assert not (tmp_path / "bad.ssp").exists()
+
+
+def _ssv_values(zf: zipfile.ZipFile, member: str) -> dict[str, str]:
+    root = ElementTree.fromstring(zf.read(member))
+    return {p.get("name"): p[0].get("value") for p in root.iter(f"{{{SSV_NS}}}Parameter")}
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_scan_settings_are_declared_once_and_copied_for_libcosim(
+        build_dir: Path, definitions: dict[str, ScenarioDef], name: str) -> None:
+    sd = definitions[name]
+    assert set(sd.scan_settings) == {"n_lines", "line_period", "scan_size", "pattern"}
+    with zipfile.ZipFile(build_dir / f"{name}.ssp") as zf:
+        ssd = zf.read("SystemStructure.ssd").decode()
+        declared = _ssv_values(zf, SCAN_SETTINGS_SSV)
+        copies = {c.name: _ssv_values(zf, f"resources/{c.name}.ssv") for c in sd.components}
+    # one system-level binding, before the elements as the SSD schema orders them
+    assert ssd.count("<ssd:ParameterBinding ") == 1 + len(sd.components)
+    assert ssd.index(f'source="{SCAN_SETTINGS_SSV}"') < ssd.index("<ssd:Elements>")
+    assert declared == {k: str(v) for k, v in sd.scan_settings.items()}
+    for setting, value in declared.items():
+        owners = [c for c, values in copies.items() if setting in values]
+        assert owners, setting
+        assert {copies[c][setting] for c in owners} == {value}, (setting, owners)
+
+
+@pytest.mark.libcosim
+def test_libcosim_gives_each_fmu_the_declared_scan_settings(
+        build_dir: Path, definitions: dict[str, ScenarioDef]) -> None:
+    """libcosim reads the component copies (it applies no system-level parameters)."""
+    pytest.importorskip("libcosimpy")
+    from fmus.libcosim_run import run_libcosim
+
+    sd = definitions["scenario2"]
+    copies = {"scan_generator.n_lines": "n_lines", "xy_controller.n_lines": "n_lines",
+              "adapter.line_period": "line_period", "xy_controller.line_period":
+              "line_period", "scan_generator.scan_size": "scan_size"}
+    result = run_libcosim(build_dir / "scenario2.ssp", stop_time=1e-3,
+                          variables=list(copies))
+    assert result.steps == 10
+    for column, setting in copies.items():
+        assert result.column(column)[-1] == sd.scan_settings[setting], column
 
 
 # -- broken files: the master's loader, and libcosim ---------------------------------------
