@@ -2,8 +2,10 @@
 
 Every fmpy call of the master lives here. Set-up goes through fmpy's Python
 wrappers; the per-step calls (``fmi2GetReal``, ``fmi2SetReal``, ``fmi2DoStep``)
-go straight to the ctypes function pointers with preallocated arrays that alias
-the master's bus, so a step costs one C call per direction and no Python lists.
+go straight to our own ctypes bindings (:mod:`cosim_master.fmi2_calls`) with
+preallocated arrays that alias the master's bus, so a step costs one C call per
+direction and no Python lists. The model description is the one the loader parsed
+(``ComponentSpec.model``); only an FMU given without one is read here.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from fmpy.fmi2 import (
 
 from .component import Ports, VariableInfo, variables_of
 from .errors import ComponentError, ScenarioError
+from .fmi2_calls import bind_per_step_functions
 from .fmu_binary import check_fmu_binary, extract_fmu
 from .temporary import make_temporary_folder
 
@@ -123,19 +126,22 @@ class FmuComponent:
         Instance name (the SSP component name).
     fmu : Path
         A ``.fmu`` archive or an already extracted FMU folder.
+    model_description : fmpy.model_description.ModelDescription, optional
+        Its parsed ``modelDescription.xml`` (the loader's); read from ``fmu`` if not given.
     """
 
-    def __init__(self, name: str, fmu: Path) -> None:
+    def __init__(self, name: str, fmu: Path, model_description: Any = None) -> None:
         self.name = name
         self.fmu_path = Path(fmu)
         if not self.fmu_path.exists():
             raise ScenarioError(f"component {name!r}: FMU {self.fmu_path} does not exist")
-        try:
-            self.model_description = read_model_description(str(self.fmu_path))
-        except Exception as exc:
-            raise ScenarioError(f"component {name!r}: cannot read the model description of "
-                                f"{self.fmu_path}: {exc}") from exc
-        md = self.model_description
+        if model_description is None:
+            try:
+                model_description = read_model_description(str(self.fmu_path))
+            except Exception as exc:
+                raise ScenarioError(f"component {name!r}: cannot read the model description "
+                                    f"of {self.fmu_path}: {exc}") from exc
+        self.model_description = md = model_description
         if md.coSimulation is None:
             raise ScenarioError(f"component {name!r}: {self.fmu_path.name} is not a "
                                 "co-simulation FMU")
@@ -193,7 +199,8 @@ class FmuComponent:
         self._terminated = False
         self._guard("fmi2SetupExperiment",
                     lambda: self._fmu.setupExperiment(startTime=t0, stopTime=t_stop))
-        f = self._fmu._functions
+        f = bind_per_step_functions(self._fmu.dll)
+        self._per_step = f
         self._get_real = f["fmi2GetReal"]
         self._set_real = f["fmi2SetReal"]
         self._get_integer = f["fmi2GetInteger"]
@@ -295,11 +302,9 @@ class FmuComponent:
         """The instance and the addresses of its per-step FMI functions (after :meth:`setup`)."""
         if self._fmu is None or self._component is None:
             raise ScenarioError(f"component {self.name!r}: not instantiated")
-        dll = self._fmu.dll
         out = FmiFunctions()
-        for name in ("fmi2GetReal", "fmi2SetReal", "fmi2GetInteger", "fmi2SetInteger",
-                     "fmi2GetBoolean", "fmi2SetBoolean", "fmi2DoStep"):
-            out[name] = ctypes.cast(getattr(dll, name), ctypes.c_void_p).value
+        for name, function in self._per_step.items():
+            out[name] = ctypes.cast(function, ctypes.c_void_p).value
         out["instance"] = ctypes.cast(self._component, ctypes.c_void_p).value
         return out
 

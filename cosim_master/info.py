@@ -1,20 +1,22 @@
-"""``cosim info``: what a scenario contains, as text and as data."""
+"""``cosim info``: what a scenario contains, as text and as data.
+
+Everything comes from the loaded :class:`~cosim_master.scenario.Scenario`, including each
+component's model description (``ComponentSpec.model``): no file is read twice.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from .ssp_loader import component_variables, load
+from .component import variables_of
+from .ssp_loader import load
 from .step_plan import plan_steps
 
 __all__ = ["describe_scenario"]
 
 
-def _dependencies(fmu: Path) -> dict[str, tuple[str, ...] | None]:
-    from fmpy import read_model_description
-
-    md = read_model_description(str(fmu), validate=False)
+def _dependencies(md: Any) -> dict[str, tuple[str, ...] | None]:
     return {u.variable.name: (None if u.dependencies is None else
                               tuple(d.name for d in u.dependencies if d.causality == "input"))
             for u in md.outputs}
@@ -46,7 +48,7 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
             lines.append(f"  {name} = {setting.value.value} {setting.value.unit or ''}  -> "
                          + ", ".join(setting.components))
     for spec in sc.components:
-        variables = component_variables(spec.source)
+        variables = variables_of(spec.model)
         comp: dict[str, Any] = {"name": spec.name, "fmu": spec.source.name, "parameters": [],
                                 "calculated_parameters": [], "inputs": [], "outputs": []}
         lines.append(f"\ncomponent {spec.name}  ({spec.source.name})")
@@ -78,7 +80,7 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
         data["components"].append(comp)
     lines.append("\nconnections:")
     lines.extend(f"  {c}" for c in sc.connections)
-    deps = {spec.name: _dependencies(spec.source) for spec in sc.components}
+    deps = {spec.name: _dependencies(spec.model) for spec in sc.components}
     plan = plan_steps([c.name for c in sc.components], deps, sc.connections)
     data["step_plan"] = plan.describe()
     lines.append("\n" + plan.describe())

@@ -238,6 +238,8 @@ def build_run(scenario: Scenario, options: RunOptions | None = None,
     factories = factories or {}
     components: dict[str, Component] = {}
     for spec in scenario.components:
-        make = factories.get(spec.name, FmuComponent)
-        components[spec.name] = make(spec.name, spec.source)
+        make = factories.get(spec.name)
+        # an FMU gets the model description the loader parsed, so it is not read again
+        components[spec.name] = (make(spec.name, spec.source) if make is not None else
+                                 FmuComponent(spec.name, spec.source, spec.model))
     return ScanRun(scenario, components, options, output_dir)

@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
+from typing import Any
 
 __all__ = [
     "SIGNAL_ROLES",
@@ -66,6 +67,9 @@ class ComponentSpec:
     source: Path  # absolute path of the FMU (inside the unpacked SSP)
     parameters: Mapping[str, ParameterValue] = field(
         default_factory=lambda: MappingProxyType({}))
+    # The FMU's parsed modelDescription.xml (fmpy's ModelDescription), read once by the
+    # loader: the components and ``cosim info`` use it instead of reading the FMU again.
+    model: Any = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)

@@ -13,10 +13,12 @@ from __future__ import annotations
 import io
 import shutil
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 from types import MappingProxyType
 
 from fmpy import read_model_description
+from fmpy.model_description import ModelDescription
 from fmpy.ssp.ssd import Component as SsdComponent
 from fmpy.ssp.ssd import read_ssd
 from lxml import etree
@@ -38,7 +40,7 @@ from .scenario import (
 from .temporary import make_temporary_folder
 
 __all__ = ["AFM_ANNOTATION_TYPE", "AFM_NS", "INT32_MAX", "INT32_MIN", "OSP_NS",
-           "component_variables", "load", "parse_value"]
+           "component_variables", "load", "model_description", "parse_value"]
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -49,8 +51,8 @@ _NS = {"ssd": SSD_NS, "ssc": SSC_NS, "osp": OSP_NS, "afm": AFM_NS}
 
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1  # fmi2Integer: a 32-bit signed int
 
+_model_descriptions: dict[Path, ModelDescription] = {}
 _variables_cache: dict[Path, dict[str, VariableInfo]] = {}
-_model_identifiers: dict[Path, str] = {}  # co-simulation model identifier per FMU
 _unpacked: dict[tuple[Path, int, int], Path] = {}  # SSP archive (path, size, mtime) -> folder
 
 
@@ -93,17 +95,18 @@ def load(path: str | Path) -> Scenario:
             raise ScenarioError(f"{label}: component {element.name!r}: its FMU "
                                 f"{element.source!r} is missing from the SSP")
         try:
+            model = model_description(fmu)
             variables[element.name] = component_variables(fmu)
         except Exception as exc:
             raise ScenarioError(f"{label}: component {element.name!r}: cannot read "
                                 f"{element.source}: {exc}") from exc
-        identifier = _model_identifiers.get(fmu)
-        if identifier is not None and fmu.is_file():
+        if model.coSimulation is not None and fmu.is_file():
             # Refused here, not only when a run loads it: cosim info and sweeps see it too.
-            check_fmu_archive(fmu, identifier, element.name, where=label)
+            check_fmu_archive(fmu, model.coSimulation.modelIdentifier, element.name,
+                              where=label)
         params = _parameters(label, element.name, element.parameterBindings,
                              variables[element.name])
-        components.append(ComponentSpec(element.name, fmu, MappingProxyType(params)))
+        components.append(ComponentSpec(element.name, fmu, MappingProxyType(params), model))
 
     components, shared = _system_parameters(label, system.parameterBindings, components,
                                             variables)
@@ -119,14 +122,25 @@ def load(path: str | Path) -> Scenario:
                     shared_settings=MappingProxyType(shared))
 
 
+def model_description(fmu: Path) -> ModelDescription:
+    """The parsed and validated ``modelDescription.xml`` of an FMU (read once per path).
+
+    Raises
+    ------
+    Exception
+        Whatever fmpy raises for a missing, unreadable or invalid model description.
+    """
+    fmu = Path(fmu)
+    if fmu not in _model_descriptions:
+        _model_descriptions[fmu] = read_model_description(str(fmu))
+    return _model_descriptions[fmu]
+
+
 def component_variables(fmu: Path) -> dict[str, VariableInfo]:
-    """Variables of an FMU by name (cached per path)."""
+    """Variables of an FMU by name (from its model description, read once per path)."""
     fmu = Path(fmu)
     if fmu not in _variables_cache:
-        md = read_model_description(str(fmu), validate=False)
-        _variables_cache[fmu] = variables_of(md)  # the same description as FmuComponent's
-        if md.coSimulation is not None:
-            _model_identifiers[fmu] = md.coSimulation.modelIdentifier
+        _variables_cache[fmu] = variables_of(model_description(fmu))  # FmuComponent's too
     return _variables_cache[fmu]
 
 
@@ -309,8 +323,7 @@ def _system_parameters(label: str, bindings: list, components: list[ComponentSpe
 
 
 def _with_parameter(spec: ComponentSpec, name: str, value: ParameterValue) -> ComponentSpec:
-    return ComponentSpec(spec.name, spec.source,
-                         MappingProxyType({**spec.parameters, name: value}))
+    return replace(spec, parameters=MappingProxyType({**spec.parameters, name: value}))
 
 
 def _check_binding_sources(label: str, tree: etree._Element, zf: zipfile.ZipFile) -> None:

@@ -171,3 +171,36 @@ def test_an_initialised_component_is_terminated_then_freed(build_dir: Path) -> N
     terminate, free = _spy(comp)
     comp.end()
     assert (terminate.n, free.n) == (1, 1)
+
+
+@pytest.mark.fmu
+def test_each_model_description_is_read_once_for_load_info_and_run(
+        build_dir: Path, tmp_path: Path, monkeypatch) -> None:
+    """The loader parses each modelDescription.xml; cosim info and the components reuse it."""
+    from collections import Counter
+
+    from cosim_master import info
+    from cosim_master.options import RunOptions
+    from cosim_master.scan_run import build_run
+
+    reads: Counter[str] = Counter()
+    real = ssp_loader.read_model_description
+
+    def counted(path: str, *args, **kwargs):
+        reads[Path(path).name] += 1
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(ssp_loader, "read_model_description", counted)
+    monkeypatch.setattr(fmu_component, "read_model_description", counted)
+    folder = _unpacked(build_dir, tmp_path)  # fresh paths: nothing of them is cached yet
+    scenario = load(folder)
+    info.describe_scenario(folder)
+    run = build_run(scenario, RunOptions(stop_time=1e-3))
+    try:
+        run.setup()
+        run.initialize()
+        assert run.components["plant"].model_description is scenario.component("plant").model
+    finally:
+        for c in run.components.values():
+            c.end()
+    assert reads == Counter({spec.source.name: 1 for spec in scenario.components})
