@@ -1,11 +1,15 @@
 """Read an SSP 1.0 file (or an unpacked SSP folder) into a :class:`Scenario`.
 
-The structure, parameter sets and connections come from ``fmpy.ssp.read_ssd``
-(which also validates against the SSP schema). ``read_ssd`` skips the default
-experiment and annotations, so those few elements are read here with lxml:
-libcosim's ``osp:FixedStepAlgorithm`` step size, and our own annotation that
-names the signals the master knows by role. Every problem is a
-:class:`ScenarioError` naming the file and the element.
+The SSD is parsed once, with lxml. The structure, parameter sets and connections
+are read from that tree by the two public halves of ``fmpy.ssp.read_ssd``
+(``validate_tree`` against the SSP 1.0 schema, then ``handle_system``); fmpy skips the
+default experiment and annotations, so those few elements are read here from the same
+tree: libcosim's ``osp:FixedStepAlgorithm`` step size, and our own annotation that
+names the signals the master knows by role. Each FMU's ``modelDescription.xml`` is
+parsed once too (:func:`model_description`) and carried by the scenario
+(``ComponentSpec.model``). A system-level parameter without a component prefix is a
+scan setting declared once for the scenario (``Scenario.shared_settings``). Every
+problem is a :class:`ScenarioError` naming the file and the element.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from types import MappingProxyType
 from fmpy import read_model_description
 from fmpy.model_description import ModelDescription
 from fmpy.ssp.ssd import Component as SsdComponent
-from fmpy.ssp.ssd import read_ssd
+from fmpy.ssp.ssd import handle_system, validate_tree
 from lxml import etree
 
 from .archive import extract_members, member_problem, open_archive, read_member
@@ -68,20 +72,23 @@ def load(path: str | Path) -> Scenario:
     path = Path(path)
     if not path.exists():
         raise ScenarioError(f"{path}: no such SSP file or folder")
-    root_dir, archive = _open(path)
+    root_dir, archive, tree = _open(path)
     label = path.name
     with zipfile.ZipFile(archive) as zf:
-        tree = _parse_ssd(label, read_member(zf, "SystemStructure.ssd", label))
+        if tree is None:
+            tree = _parse_ssd(label, read_member(zf, "SystemStructure.ssd", label))
         _component_sources(label, tree)  # an archive's were checked when unpacked
         _check_binding_sources(label, tree, zf)
     if isinstance(archive, io.BytesIO):
         archive.seek(0)
     try:
-        ssd = read_ssd(archive, validate=True)
+        # fmpy's read_ssd, on the tree parsed above: validated against the SSP 1.0 schema,
+        # then the system (its parameter sets are read from the archive)
+        validate_tree(tree, "SystemStructureDescription.xsd")
+        system = handle_system(tree.find("ssd:System", _NS), filename=archive)
     except Exception as exc:
         raise ScenarioError(f"{label}: SystemStructure.ssd is not valid SSP 1.0: {exc}") from exc
 
-    system = ssd.system
     components: list[ComponentSpec] = []
     variables: dict[str, dict[str, VariableInfo]] = {}
     for element in system.elements:
@@ -115,7 +122,7 @@ def load(path: str | Path) -> Scenario:
                         for c in system.connections)
     experiment = _experiment(label, tree)
     signals = _signals(label, tree, variables)
-    return Scenario(name=ssd.name or path.stem, path=path, components=tuple(components),
+    return Scenario(name=tree.get("name") or path.stem, path=path, components=tuple(components),
                     connections=connections, experiment=experiment,
                     signals=MappingProxyType(signals),
                     description=system.description or "",
@@ -180,8 +187,12 @@ def _parse(type_: str, text: str | float | int | bool) -> float | int | bool | s
 
 
 # -- helpers -------------------------------------------------------------------------------
-def _open(path: Path) -> tuple[Path, zipfile.ZipFile | io.BytesIO | str]:
-    """The folder holding the SSP's files, and something ``read_ssd`` can open."""
+def _open(path: Path) -> tuple[Path, io.BytesIO | str, etree._Element | None]:
+    """The SSP's folder, the archive its parameter sets are read from, and the SSD if parsed.
+
+    The SSD comes back parsed when unpacking an archive had to read it (else None), so that
+    :func:`load` parses it only once.
+    """
     if path.is_dir():
         if not (path / "SystemStructure.ssd").exists():
             raise ScenarioError(f"{path}: folder has no SystemStructure.ssd")
@@ -191,7 +202,7 @@ def _open(path: Path) -> tuple[Path, zipfile.ZipFile | io.BytesIO | str]:
                 if f.suffix in (".ssd", ".ssv", ".ssm", ".ssb"):
                     zf.write(f, f.relative_to(path).as_posix())
         buffer.seek(0)
-        return path, buffer
+        return path, buffer, None
     if not zipfile.is_zipfile(path):
         raise ScenarioError(f"{path}: not an SSP archive (not a zip file)")
     # One unpacking per archive and process: its FMUs' extractions (kept for the process,
@@ -199,7 +210,7 @@ def _open(path: Path) -> tuple[Path, zipfile.ZipFile | io.BytesIO | str]:
     stat = path.stat()
     key = (path.resolve(), stat.st_size, stat.st_mtime_ns)
     if key in _unpacked:
-        return _unpacked[key], str(path)
+        return _unpacked[key], str(path), None
     label = path.name
     with open_archive(path, label) as zf:
         if "SystemStructure.ssd" not in zf.namelist():
@@ -215,7 +226,7 @@ def _open(path: Path) -> tuple[Path, zipfile.ZipFile | io.BytesIO | str]:
             shutil.rmtree(target, ignore_errors=True)
             raise
     _unpacked[key] = target
-    return target, str(path)
+    return target, str(path), tree
 
 
 def _parse_ssd(label: str, data: bytes) -> etree._Element:

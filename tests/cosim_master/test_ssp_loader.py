@@ -204,3 +204,39 @@ def test_each_model_description_is_read_once_for_load_info_and_run(
         for c in run.components.values():
             c.end()
     assert reads == Counter({spec.source.name: 1 for spec in scenario.components})
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("kind", ["fresh archive", "unpacked archive", "folder"])
+def test_the_ssd_is_parsed_once_per_load(build_dir: Path, tmp_path: Path, monkeypatch,
+                                         kind: str) -> None:
+    """One lxml parse per load, whether unpacking read the SSD first or not; fmpy reads the
+    parameter sets from the archive but never parses the SSD again."""
+    import fmpy.ssp.ssd
+    from lxml import etree
+
+    parses: list[str] = []
+    real = ssp_loader._parse_ssd
+
+    def counted(label: str, data: bytes):
+        parses.append(label)
+        return real(label, data)
+
+    def fmpy_parse(source, *args, **kwargs):
+        parses.append(f"fmpy: {getattr(source, 'name', source)}")
+        return etree.parse(source, *args, **kwargs)
+
+    monkeypatch.setattr(ssp_loader, "_parse_ssd", counted)
+    fmpy_etree = type("Etree", (), {"parse": staticmethod(fmpy_parse),
+                                    "__getattr__": lambda self, n: getattr(etree, n)})()
+    monkeypatch.setattr(fmpy.ssp.ssd, "etree", fmpy_etree)
+    if kind == "folder":
+        path = _unpacked(build_dir, tmp_path)
+    else:
+        path = tmp_path / f"{kind.split()[0]}.ssp"
+        shutil.copy(build_dir / "scenario1.ssp", path)
+        if kind == "unpacked archive":
+            load(path)  # unpacks; the next load finds it unpacked
+            parses.clear()
+    assert load(path).name == "scenario1"
+    assert [p for p in parses if not p.endswith(".ssv")] == [path.name]
