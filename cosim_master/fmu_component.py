@@ -26,6 +26,7 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
+from fmpy.model_description import ModelDescription
 
 from .component import Ports, VariableInfo, variables_of
 from .errors import ComponentError, ScenarioError
@@ -130,7 +131,8 @@ class FmuComponent:
         Its parsed ``modelDescription.xml`` (the loader's); read from ``fmu`` if not given.
     """
 
-    def __init__(self, name: str, fmu: Path, model_description: Any = None) -> None:
+    def __init__(self, name: str, fmu: Path,
+                 model_description: ModelDescription | None = None) -> None:
         self.name = name
         self.fmu_path = Path(fmu)
         if not self.fmu_path.exists():

@@ -9,6 +9,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from fmpy.model_description import ModelDescription
+
 from .component import variables_of
 from .ssp_loader import load
 from .step_plan import plan_steps
@@ -16,7 +18,7 @@ from .step_plan import plan_steps
 __all__ = ["describe_scenario"]
 
 
-def _dependencies(md: Any) -> dict[str, tuple[str, ...] | None]:
+def _dependencies(md: ModelDescription) -> dict[str, tuple[str, ...] | None]:
     return {u.variable.name: (None if u.dependencies is None else
                               tuple(d.name for d in u.dependencies if d.causality == "input"))
             for u in md.outputs}

@@ -11,7 +11,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from fmpy.model_description import ModelDescription
 
 __all__ = [
     "SIGNAL_ROLES",
@@ -69,7 +72,7 @@ class ComponentSpec:
         default_factory=lambda: MappingProxyType({}))
     # The FMU's parsed modelDescription.xml (fmpy's ModelDescription), read once by the
     # loader: the components and ``cosim info`` use it instead of reading the FMU again.
-    model: Any = field(default=None, compare=False, repr=False)
+    model: ModelDescription | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
