@@ -1,20 +1,24 @@
-"""``cosim info``: what a scenario contains, as text and as data."""
+"""``cosim info``: what a scenario contains, as text and as data.
+
+Everything comes from the loaded :class:`~cosim_master.scenario.Scenario`, including each
+component's model description (``ComponentSpec.model``): no file is read twice.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from .ssp_loader import component_variables, load
+from fmpy.model_description import ModelDescription
+
+from .component import variables_of
+from .ssp_loader import load
 from .step_plan import plan_steps
 
 __all__ = ["describe_scenario"]
 
 
-def _dependencies(fmu: Path) -> dict[str, tuple[str, ...] | None]:
-    from fmpy import read_model_description
-
-    md = read_model_description(str(fmu), validate=False)
+def _dependencies(md: ModelDescription) -> dict[str, tuple[str, ...] | None]:
     return {u.variable.name: (None if u.dependencies is None else
                               tuple(d.name for d in u.dependencies if d.causality == "input"))
             for u in md.outputs}
@@ -30,6 +34,9 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
                        "step_size": sc.experiment.step_size},
         "components": [], "connections": [str(c) for c in sc.connections],
         "signals": {role: str(ref) for role, ref in sc.signals.items()},
+        "scan_settings": {name: {"value": s.value.value, "unit": s.value.unit,
+                                 "components": list(s.components)}
+                          for name, s in sc.shared_settings.items()},
     }
     lines = [f"scenario {sc.name}  ({sc.path})"]
     if sc.description:
@@ -37,8 +44,13 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
     e = sc.experiment
     lines.append(f"experiment: start {e.start_time} s, stop {e.stop_time} s, "
                  f"step {e.step_size} s")
+    if sc.shared_settings:
+        lines.append("scan settings (declared once, set in every component that has them):")
+        for name, setting in sc.shared_settings.items():
+            lines.append(f"  {name} = {setting.value.value} {setting.value.unit or ''}  -> "
+                         + ", ".join(setting.components))
     for spec in sc.components:
-        variables = component_variables(spec.source)
+        variables = variables_of(spec.model)
         comp: dict[str, Any] = {"name": spec.name, "fmu": spec.source.name, "parameters": [],
                                 "calculated_parameters": [], "inputs": [], "outputs": []}
         lines.append(f"\ncomponent {spec.name}  ({spec.source.name})")
@@ -47,6 +59,8 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
                 given = spec.parameters.get(v.name)
                 value = given.value if given is not None else v.start
                 source = "scenario" if given is not None else "FMU default"
+                if spec.name in getattr(sc.shared_settings.get(v.name), "components", ()):
+                    source = "scan setting"  # listed once above
                 comp["parameters"].append({"name": v.name, "type": v.type, "value": value,
                                            "unit": v.unit, "source": source,
                                            "description": v.description})
@@ -68,7 +82,7 @@ def describe_scenario(ssp: Path) -> tuple[str, dict[str, Any]]:
         data["components"].append(comp)
     lines.append("\nconnections:")
     lines.extend(f"  {c}" for c in sc.connections)
-    deps = {spec.name: _dependencies(spec.source) for spec in sc.components}
+    deps = {spec.name: _dependencies(spec.model) for spec in sc.components}
     plan = plan_steps([c.name for c in sc.components], deps, sc.connections)
     data["step_plan"] = plan.describe()
     lines.append("\n" + plan.describe())

@@ -11,6 +11,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from fmpy.model_description import ModelDescription
 
 __all__ = [
     "SIGNAL_ROLES",
@@ -19,6 +23,7 @@ __all__ = [
     "ExperimentSpec",
     "ParameterValue",
     "Scenario",
+    "SharedSetting",
     "SignalRef",
 ]
 
@@ -65,6 +70,9 @@ class ComponentSpec:
     source: Path  # absolute path of the FMU (inside the unpacked SSP)
     parameters: Mapping[str, ParameterValue] = field(
         default_factory=lambda: MappingProxyType({}))
+    # The FMU's parsed modelDescription.xml (fmpy's ModelDescription), read once by the
+    # loader: the components and ``cosim info`` use it instead of reading the FMU again.
+    model: ModelDescription | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -102,6 +110,18 @@ class SignalRef:
 
 
 @dataclass(frozen=True)
+class SharedSetting:
+    """A scan setting declared once for the whole scenario (``n_lines``, ``pattern``, ...).
+
+    The SSP declares it as a system-level parameter without a component prefix; it is
+    fanned out to every component with a parameter of that name (``components``).
+    """
+
+    value: ParameterValue
+    components: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole scenario, ready to be built into an execution."""
 
@@ -112,6 +132,10 @@ class Scenario:
     experiment: ExperimentSpec
     signals: Mapping[str, SignalRef]
     description: str = ""
+    # The scan settings declared once at system level, by name (empty for an SSP that
+    # carries them only as per-component copies).
+    shared_settings: Mapping[str, SharedSetting] = field(
+        default_factory=lambda: MappingProxyType({}))
 
     def component(self, name: str) -> ComponentSpec:
         """The component called ``name``."""
@@ -131,3 +155,12 @@ class Scenario:
                 spec = replace(spec, parameters=MappingProxyType(merged))
             specs.append(spec)
         return replace(self, components=tuple(specs))
+
+    def with_shared_setting(self, name: str, value: ParameterValue) -> Scenario:
+        """A copy with the shared setting ``name`` and every component's copy set to ``value``."""
+        setting = replace(self.shared_settings[name], value=value)
+        scenario = replace(self, shared_settings=MappingProxyType(
+            {**self.shared_settings, name: setting}))
+        for component in setting.components:
+            scenario = scenario.with_parameters(component, {name: value})
+        return scenario

@@ -1,11 +1,15 @@
 """Read an SSP 1.0 file (or an unpacked SSP folder) into a :class:`Scenario`.
 
-The structure, parameter sets and connections come from ``fmpy.ssp.read_ssd``
-(which also validates against the SSP schema). ``read_ssd`` skips the default
-experiment and annotations, so those few elements are read here with lxml:
-libcosim's ``osp:FixedStepAlgorithm`` step size, and our own annotation that
-names the signals the master knows by role. Every problem is a
-:class:`ScenarioError` naming the file and the element.
+The SSD is parsed once, with lxml. The structure, parameter sets and connections
+are read from that tree by the two public halves of ``fmpy.ssp.read_ssd``
+(``validate_tree`` against the SSP 1.0 schema, then ``handle_system``); fmpy skips the
+default experiment and annotations, so those few elements are read here from the same
+tree: libcosim's ``osp:FixedStepAlgorithm`` step size, and our own annotation that
+names the signals the master knows by role. Each FMU's ``modelDescription.xml`` is
+parsed once too (:func:`model_description`) and carried by the scenario
+(``ComponentSpec.model``). A system-level parameter without a component prefix is a
+scan setting declared once for the scenario (``Scenario.shared_settings``). Every
+problem is a :class:`ScenarioError` naming the file and the element.
 """
 
 from __future__ import annotations
@@ -13,12 +17,14 @@ from __future__ import annotations
 import io
 import shutil
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 from types import MappingProxyType
 
 from fmpy import read_model_description
+from fmpy.model_description import ModelDescription
 from fmpy.ssp.ssd import Component as SsdComponent
-from fmpy.ssp.ssd import read_ssd
+from fmpy.ssp.ssd import handle_system, validate_tree
 from lxml import etree
 
 from .archive import extract_members, member_problem, open_archive, read_member
@@ -32,12 +38,13 @@ from .scenario import (
     ExperimentSpec,
     ParameterValue,
     Scenario,
+    SharedSetting,
     SignalRef,
 )
 from .temporary import make_temporary_folder
 
 __all__ = ["AFM_ANNOTATION_TYPE", "AFM_NS", "INT32_MAX", "INT32_MIN", "OSP_NS",
-           "component_variables", "load", "parse_value"]
+           "component_variables", "load", "model_description", "parse_value"]
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -48,8 +55,8 @@ _NS = {"ssd": SSD_NS, "ssc": SSC_NS, "osp": OSP_NS, "afm": AFM_NS}
 
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1  # fmi2Integer: a 32-bit signed int
 
+_model_descriptions: dict[Path, ModelDescription] = {}
 _variables_cache: dict[Path, dict[str, VariableInfo]] = {}
-_model_identifiers: dict[Path, str] = {}  # co-simulation model identifier per FMU
 _unpacked: dict[tuple[Path, int, int], Path] = {}  # SSP archive (path, size, mtime) -> folder
 
 
@@ -65,20 +72,23 @@ def load(path: str | Path) -> Scenario:
     path = Path(path)
     if not path.exists():
         raise ScenarioError(f"{path}: no such SSP file or folder")
-    root_dir, archive = _open(path)
+    root_dir, archive, tree = _open(path)
     label = path.name
     with zipfile.ZipFile(archive) as zf:
-        tree = _parse_ssd(label, read_member(zf, "SystemStructure.ssd", label))
+        if tree is None:
+            tree = _parse_ssd(label, read_member(zf, "SystemStructure.ssd", label))
         _component_sources(label, tree)  # an archive's were checked when unpacked
         _check_binding_sources(label, tree, zf)
     if isinstance(archive, io.BytesIO):
         archive.seek(0)
     try:
-        ssd = read_ssd(archive, validate=True)
+        # fmpy's read_ssd, on the tree parsed above: validated against the SSP 1.0 schema,
+        # then the system (its parameter sets are read from the archive)
+        validate_tree(tree, "SystemStructureDescription.xsd")
+        system = handle_system(tree.find("ssd:System", _NS), filename=archive)
     except Exception as exc:
         raise ScenarioError(f"{label}: SystemStructure.ssd is not valid SSP 1.0: {exc}") from exc
 
-    system = ssd.system
     components: list[ComponentSpec] = []
     variables: dict[str, dict[str, VariableInfo]] = {}
     for element in system.elements:
@@ -92,53 +102,52 @@ def load(path: str | Path) -> Scenario:
             raise ScenarioError(f"{label}: component {element.name!r}: its FMU "
                                 f"{element.source!r} is missing from the SSP")
         try:
+            model = model_description(fmu)
             variables[element.name] = component_variables(fmu)
         except Exception as exc:
             raise ScenarioError(f"{label}: component {element.name!r}: cannot read "
                                 f"{element.source}: {exc}") from exc
-        identifier = _model_identifiers.get(fmu)
-        if identifier is not None and fmu.is_file():
+        if model.coSimulation is not None and fmu.is_file():
             # Refused here, not only when a run loads it: cosim info and sweeps see it too.
-            check_fmu_archive(fmu, identifier, element.name, where=label)
+            check_fmu_archive(fmu, model.coSimulation.modelIdentifier, element.name,
+                              where=label)
         params = _parameters(label, element.name, element.parameterBindings,
                              variables[element.name])
-        components.append(ComponentSpec(element.name, fmu, MappingProxyType(params)))
+        components.append(ComponentSpec(element.name, fmu, MappingProxyType(params), model))
 
-    names = {c.name for c in components}
-    # System-level parameter bindings address variables as "component.variable".
-    for binding in system.parameterBindings:
-        for pset in binding.parameterValues:
-            for p in pset.parameters:
-                comp, _, var = (p.name or "").partition(".")
-                if comp not in names:
-                    raise ScenarioError(f"{label}: system parameter {p.name!r} names no "
-                                        "component of the system")
-                value = _check_parameter(label, comp, var, p.type, p.value, p.unit,
-                                         variables[comp], origin=f"{label}: system parameter")
-                components = [c if c.name != comp else
-                              ComponentSpec(c.name, c.source,
-                                            MappingProxyType({**c.parameters, var: value}))
-                              for c in components]
-
+    components, shared = _system_parameters(label, system.parameterBindings, components,
+                                            variables)
     declared = _check_connectors(label, tree, variables)
     connections = tuple(_connection(label, c, variables, declared)
                         for c in system.connections)
     experiment = _experiment(label, tree)
     signals = _signals(label, tree, variables)
-    return Scenario(name=ssd.name or path.stem, path=path, components=tuple(components),
+    return Scenario(name=tree.get("name") or path.stem, path=path, components=tuple(components),
                     connections=connections, experiment=experiment,
                     signals=MappingProxyType(signals),
-                    description=system.description or "")
+                    description=system.description or "",
+                    shared_settings=MappingProxyType(shared))
+
+
+def model_description(fmu: Path) -> ModelDescription:
+    """The parsed and validated ``modelDescription.xml`` of an FMU (read once per path).
+
+    Raises
+    ------
+    Exception
+        Whatever fmpy raises for a missing, unreadable or invalid model description.
+    """
+    fmu = Path(fmu)
+    if fmu not in _model_descriptions:
+        _model_descriptions[fmu] = read_model_description(str(fmu))
+    return _model_descriptions[fmu]
 
 
 def component_variables(fmu: Path) -> dict[str, VariableInfo]:
-    """Variables of an FMU by name (cached per path)."""
+    """Variables of an FMU by name (from its model description, read once per path)."""
     fmu = Path(fmu)
     if fmu not in _variables_cache:
-        md = read_model_description(str(fmu), validate=False)
-        _variables_cache[fmu] = variables_of(md)  # the same description as FmuComponent's
-        if md.coSimulation is not None:
-            _model_identifiers[fmu] = md.coSimulation.modelIdentifier
+        _variables_cache[fmu] = variables_of(model_description(fmu))  # FmuComponent's too
     return _variables_cache[fmu]
 
 
@@ -178,8 +187,12 @@ def _parse(type_: str, text: str | float | int | bool) -> float | int | bool | s
 
 
 # -- helpers -------------------------------------------------------------------------------
-def _open(path: Path) -> tuple[Path, zipfile.ZipFile | io.BytesIO | str]:
-    """The folder holding the SSP's files, and something ``read_ssd`` can open."""
+def _open(path: Path) -> tuple[Path, io.BytesIO | str, etree._Element | None]:
+    """The SSP's folder, the archive its parameter sets are read from, and the SSD if parsed.
+
+    The SSD comes back parsed when unpacking an archive had to read it (else None), so that
+    :func:`load` parses it only once.
+    """
     if path.is_dir():
         if not (path / "SystemStructure.ssd").exists():
             raise ScenarioError(f"{path}: folder has no SystemStructure.ssd")
@@ -189,7 +202,7 @@ def _open(path: Path) -> tuple[Path, zipfile.ZipFile | io.BytesIO | str]:
                 if f.suffix in (".ssd", ".ssv", ".ssm", ".ssb"):
                     zf.write(f, f.relative_to(path).as_posix())
         buffer.seek(0)
-        return path, buffer
+        return path, buffer, None
     if not zipfile.is_zipfile(path):
         raise ScenarioError(f"{path}: not an SSP archive (not a zip file)")
     # One unpacking per archive and process: its FMUs' extractions (kept for the process,
@@ -197,7 +210,7 @@ def _open(path: Path) -> tuple[Path, zipfile.ZipFile | io.BytesIO | str]:
     stat = path.stat()
     key = (path.resolve(), stat.st_size, stat.st_mtime_ns)
     if key in _unpacked:
-        return _unpacked[key], str(path)
+        return _unpacked[key], str(path), None
     label = path.name
     with open_archive(path, label) as zf:
         if "SystemStructure.ssd" not in zf.namelist():
@@ -213,7 +226,7 @@ def _open(path: Path) -> tuple[Path, zipfile.ZipFile | io.BytesIO | str]:
             shutil.rmtree(target, ignore_errors=True)
             raise
     _unpacked[key] = target
-    return target, str(path)
+    return target, str(path), tree
 
 
 def _parse_ssd(label: str, data: bytes) -> etree._Element:
@@ -277,6 +290,51 @@ def _parameters(label: str, component: str, bindings: list, variables: dict[str,
                 params[name] = _check_parameter(label, component, name, p.type, p.value,
                                                 p.unit, variables, origin)
     return params
+
+
+def _system_parameters(label: str, bindings: list, components: list[ComponentSpec],
+                       variables: dict[str, dict[str, VariableInfo]]
+                       ) -> tuple[list[ComponentSpec], dict[str, SharedSetting]]:
+    """Apply the system-level parameters; return the components and the shared settings.
+
+    ``component.variable`` sets that one variable. A name without a component prefix is a
+    scan setting declared once for the scenario: it goes to every component with a
+    parameter of that name that has no copy of its own. The copies (what libcosim reads:
+    it applies component parameter sets only) are kept as the files give them, so that
+    :func:`~cosim_master.overrides.check_shared_settings` can refuse one that disagrees.
+    """
+    by_name = {c.name: c for c in components}
+    shared: dict[str, SharedSetting] = {}
+    for binding in bindings:
+        origin = f"{label}: {binding.source or 'inline parameter set'} of the system"
+        for pset in binding.parameterValues:
+            for p in pset.parameters:
+                comp, dot, var = (p.name or "").partition(".")
+                if dot and comp not in by_name:
+                    raise ScenarioError(f"{label}: system parameter {p.name!r} names no "
+                                        "component of the system")
+                if dot:
+                    value = _check_parameter(label, comp, var, p.type, p.value, p.unit,
+                                             variables[comp], origin=f"{label}: system "
+                                             "parameter")
+                    by_name[comp] = _with_parameter(by_name[comp], var, value)
+                    continue
+                targets = [c for c in by_name
+                           if getattr(variables[c].get(comp), "causality", None) == "parameter"]
+                if not targets:
+                    raise ScenarioError(f"{origin}: shared setting {comp!r}: no component "
+                                        f"has a parameter {comp!r}")
+                values = {c: _check_parameter(label, c, comp, p.type, p.value, p.unit,
+                                              variables[c], origin) for c in targets}
+                shared[comp] = SharedSetting(values[targets[0]], tuple(targets))
+                for c in targets:
+                    if comp not in by_name[c].parameters:
+                        by_name[c] = _with_parameter(by_name[c], comp, values[c])
+    return [by_name[c.name] for c in components], shared
+
+
+def _with_parameter(spec: ComponentSpec, name: str, value: ParameterValue) -> ComponentSpec:
+    return replace(spec, parameters=MappingProxyType({**spec.parameters, name: value}))
 
 
 def _check_binding_sources(label: str, tree: etree._Element, zf: zipfile.ZipFile) -> None:

@@ -171,3 +171,72 @@ def test_an_initialised_component_is_terminated_then_freed(build_dir: Path) -> N
     terminate, free = _spy(comp)
     comp.end()
     assert (terminate.n, free.n) == (1, 1)
+
+
+@pytest.mark.fmu
+def test_each_model_description_is_read_once_for_load_info_and_run(
+        build_dir: Path, tmp_path: Path, monkeypatch) -> None:
+    """The loader parses each modelDescription.xml; cosim info and the components reuse it."""
+    from collections import Counter
+
+    from cosim_master import info
+    from cosim_master.options import RunOptions
+    from cosim_master.scan_run import build_run
+
+    reads: Counter[str] = Counter()
+    real = ssp_loader.read_model_description
+
+    def counted(path: str, *args, **kwargs):
+        reads[Path(path).name] += 1
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(ssp_loader, "read_model_description", counted)
+    monkeypatch.setattr(fmu_component, "read_model_description", counted)
+    folder = _unpacked(build_dir, tmp_path)  # fresh paths: nothing of them is cached yet
+    scenario = load(folder)
+    info.describe_scenario(folder)
+    run = build_run(scenario, RunOptions(stop_time=1e-3))
+    try:
+        run.setup()
+        run.initialize()
+        assert run.components["plant"].model_description is scenario.component("plant").model
+    finally:
+        for c in run.components.values():
+            c.end()
+    assert reads == Counter({spec.source.name: 1 for spec in scenario.components})
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("kind", ["fresh archive", "unpacked archive", "folder"])
+def test_the_ssd_is_parsed_once_per_load(build_dir: Path, tmp_path: Path, monkeypatch,
+                                         kind: str) -> None:
+    """One lxml parse per load, whether unpacking read the SSD first or not; fmpy reads the
+    parameter sets from the archive but never parses the SSD again."""
+    import fmpy.ssp.ssd
+    from lxml import etree
+
+    parses: list[str] = []
+    real = ssp_loader._parse_ssd
+
+    def counted(label: str, data: bytes):
+        parses.append(label)
+        return real(label, data)
+
+    def fmpy_parse(source, *args, **kwargs):
+        parses.append(f"fmpy: {getattr(source, 'name', source)}")
+        return etree.parse(source, *args, **kwargs)
+
+    monkeypatch.setattr(ssp_loader, "_parse_ssd", counted)
+    fmpy_etree = type("Etree", (), {"parse": staticmethod(fmpy_parse),
+                                    "__getattr__": lambda self, n: getattr(etree, n)})()
+    monkeypatch.setattr(fmpy.ssp.ssd, "etree", fmpy_etree)
+    if kind == "folder":
+        path = _unpacked(build_dir, tmp_path)
+    else:
+        path = tmp_path / f"{kind.split()[0]}.ssp"
+        shutil.copy(build_dir / "scenario1.ssp", path)
+        if kind == "unpacked archive":
+            load(path)  # unpacks; the next load finds it unpacked
+            parses.clear()
+    assert load(path).name == "scenario1"
+    assert [p for p in parses if not p.endswith(".ssv")] == [path.name]
