@@ -476,7 +476,8 @@ def test_help_lists_the_hil_options(capsys: Any) -> None:
 def test_rate_sweep_reports_what_each_rate_achieved(build_dir: Path) -> None:
     """``python -m cosim_master.hil.bench``'s sweep: 10 s of wall time per rate.
 
-    Its accounting holds whatever the load; on a machine otherwise idle during the sweep
+    Its accounting holds whatever the load (a run the watchdog ended counts as a rate not
+    held); on a machine otherwise idle during the sweep
     (measured, see :class:`~tests.cosim_master.hil.machine.OtherLoad`) every rate up to 10
     kHz is held (README: the virtual DAQ holds 10 kHz), else that part is skipped with the
     numbers.
@@ -494,7 +495,13 @@ def test_rate_sweep_reports_what_each_rate_achieved(build_dir: Path) -> None:
                 refused = f"{rate} Hz refused: {exc}"
                 break
     print("\n" + "\n".join(json.dumps(r) for r in rows))
+    # A run the DAQ's watchdog ended (the master stalled past 10 ms) has no timing to
+    # account for; it is a rate not held, judged below like any other. Nothing else may
+    # end a run of the sweep.
     for row in rows:
+        if "failed" in row:
+            assert "the virtual DAQ's watchdog expired" in row["failed"], row
+            continue
         period = 1.0 / row["rate_hz"]
         # The pacer never runs ahead of the clock, whatever the load.
         assert row["achieved_hz"] <= row["rate_hz"] * 1.001
@@ -503,7 +510,7 @@ def test_rate_sweep_reports_what_each_rate_achieved(build_dir: Path) -> None:
         span = (row["paced_steps"] - 1) / row["achieved_hz"]
         scheduled = (row["paced_steps"] - 1 + row["skipped_periods"]) * period
         assert scheduled - 1e-6 <= span <= scheduled + 1e-6 * row["lateness_max_us"] + 1e-6
-    held = {row["rate_hz"]: row["late_fraction"] <= 0.01 and
+    held = {row["rate_hz"]: "failed" not in row and row["late_fraction"] <= 0.01 and
             row["lateness_p99_us"] <= 1e6 * (1.0 / row["rate_hz"]) for row in rows}
     if refused is None and all(held.values()):
         return
