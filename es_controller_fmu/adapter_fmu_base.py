@@ -14,10 +14,12 @@ Variables, identical in all three adapters so that they are drop-in replacements
 - outputs ``eps``, ``eps_hat`` (1), ``tau`` (s), ``q``, ``eta`` (nm2), ``L_e`` (nm),
   ``limit_active`` and ``optimiser_on`` (Boolean). They depend on the state only
   (no direct feedthrough), so a master reads them before setting this step's inputs;
-- parameters: the fields of the adapter's parameter dataclass. FMI cannot hold some
-  values as such: ``p = 0`` stands for ``p = inf``, a negative ``optimiser_start`` for
-  the default ``T_l + 2 pi/omega``, ``rate_max = 0`` and ``robust_rate_max = 0`` for no
-  limit, and ``performance_params`` is a ``"name=value, ..."`` string. String fields
+- parameters: the fields of the adapter's parameter dataclass, as their
+  :class:`~es_controller_fmu.param_spec.Parameter` descriptions say (type, unit,
+  description, start value, FMU encoding). FMI cannot hold some values as such:
+  ``p = 0`` stands for ``p = inf``, a negative ``optimiser_start`` for the default
+  ``T_l + 2 pi/omega``, ``rate_max = 0`` and ``robust_rate_max = 0`` for no limit, and
+  ``performance_params`` is a ``"name=value, ..."`` string. String fields
   (``performance``, ``law``, ...) are FMI String parameters.
 
 Parameters are read when initialisation mode is left; a bad value makes
@@ -29,10 +31,10 @@ are swapped back for the plain ones when initialisation ends.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, ClassVar
 
 from es_controller_fmu.fmi_base import UnitSlave
+from es_controller_fmu.param_spec import fmu_start_values, from_fmu_values, parameters
 
 __all__ = ["AdapterFmuBase"]
 
@@ -53,24 +55,20 @@ _OUTPUTS_BOOL = (
 class AdapterFmuBase(UnitSlave):
     """pythonfmu slave around a scan-rate adapter core.
 
-    Subclasses set :attr:`adapter_type`, :attr:`params_type` and, for parameters
-    without a default, :attr:`fmu_defaults`.
+    Subclasses set :attr:`adapter_type` and :attr:`params_type`.
     """
 
     adapter_type: ClassVar[type]
     params_type: ClassVar[type]
-    fmu_defaults: ClassVar[dict[str, Any]] = {}
     author = "afm-es-cosim developers"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.e_z = 0.0
         self.grad_x = 0.0
-        self._fields = dataclasses.fields(self.params_type)
-        for f in self._fields:
-            default = self.fmu_defaults.get(f.name, f.default)
-            to_fmu = f.metadata["fmu"][0] if f.metadata["fmu"] else None
-            setattr(self, f.name, to_fmu(default) if to_fmu else default)
+        self._parameters = parameters(self.params_type)
+        for name, start in fmu_start_values(self.params_type).items():
+            setattr(self, name, start)
         self._adapter = self.adapter_type(self._params())
 
         self.add_real("e_z", "input", unit="nm", description="Z regulation error")
@@ -82,13 +80,12 @@ class AdapterFmuBase(UnitSlave):
         for name, description in _OUTPUTS_BOOL:
             self.add_boolean(name, "output", description=description, variability="discrete",
                              depends_on=(), getter=self._getter(name))
-        for f in self._fields:
-            if f.metadata["unit"] == "":
-                self.add_string(f.name, "parameter", description=f.metadata["description"])
+        for p in self._parameters:
+            if p.fmi_type == "String":
+                self.add_string(p.name, "parameter", description=p.description)
             else:
-                self.add_real(f.name, "parameter", unit=f.metadata["unit"],
-                              description=f.metadata["description"])
-        self.track_parameters(f.name for f in self._fields)
+                self.add_real(p.name, "parameter", unit=str(p.unit), description=p.description)
+        self.track_parameters(p.name for p in self._parameters)
 
     def _getter(self, name: str) -> Any:
         return lambda: getattr(self._adapter, name)
@@ -100,12 +97,8 @@ class AdapterFmuBase(UnitSlave):
             pass
 
     def _params(self) -> Any:
-        values = {}
-        for f in self._fields:
-            value = getattr(self, f.name)
-            from_fmu = f.metadata["fmu"][1] if f.metadata["fmu"] else None
-            values[f.name] = from_fmu(value) if from_fmu else value
-        return self.params_type(**values)
+        return from_fmu_values(self.params_type,
+                               {p.name: getattr(self, p.name) for p in self._parameters})
 
     def exit_initialization_mode(self) -> None:
         # Parameters are final now; a ParameterError here fails the FMI call.

@@ -66,7 +66,8 @@ from typing import Any
 
 from es_controller_fmu.adapter import ParameterError
 from es_controller_fmu.line_metric import LineMetric
-from es_controller_fmu.params import LineMetricParams, check_choice, check_real, param
+from es_controller_fmu.param_spec import param, ref
+from es_controller_fmu.params import LineMetricParams
 from es_controller_fmu.robust_law import ROBUST_TARGETS, GaussNewtonLaw
 from es_controller_fmu.windows import MovingIntegral
 
@@ -85,24 +86,6 @@ _sin = math.sin
 LAWS = ("paper", "robust")
 """The adaptation laws: Section III exactly, or the Gauss-Newton step of
 :mod:`es_controller_fmu.robust_law`."""
-
-
-def _start_to_fmu(start: float | None) -> float:
-    return -1.0 if start is None else start
-
-
-def _start_from_fmu(start: float) -> float | None:
-    # None (the paper's default start) cannot be an FMI Real: negative stands for it.
-    return None if start < 0.0 else start
-
-
-def _rate_to_fmu(rate: float) -> float:
-    return 0.0 if math.isinf(rate) else rate
-
-
-def _rate_from_fmu(rate: float) -> float:
-    # FMI XML cannot hold infinity as a start value: 0 stands for no limit.
-    return math.inf if rate == 0.0 else rate
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -154,59 +137,44 @@ class ExtremumSeekingParams(LineMetricParams):
     Also the line-metric fields of :class:`~es_controller_fmu.params.LineMetricParams`.
     """
 
-    a: float = param(0.001, unit="1", description="dither amplitude a")
+    a: float = param(0.001, unit="1", description="dither amplitude a", low=0.0, low_open=True)
     omega: float = param(210.0, unit="rad/s", description=(
-        "dither frequency omega in tau"))
+        "dither frequency omega in tau"), low=0.0, low_open=True)
     delta: float = param(2.0, unit="1/nm2", description=(
-        "optimiser gain delta: d eps_hat/d tau = a^2 omega delta eta"))
+        "optimiser gain delta: d eps_hat/d tau = a^2 omega delta eta"), low=0.0, low_open=True)
     eps_hat0: float = param(0.02, unit="1", description=(
-        "initial estimate eps_hat(0), in [eps_min, eps_max]"))
+        "initial estimate eps_hat(0), in [eps_min, eps_max]"),
+        low=ref("eps_min"), high=ref("eps_max"))
     eps_min: float = param(1e-3, unit="1", description=(
-        "lower limit of eps (> 0: tau never stops, every scan ends)"))
+        "lower limit of eps (> 0: tau never stops, every scan ends)"), low=0.0, low_open=True)
     eps_max: float = param(0.2, unit="1", description=(
-        "upper limit of eps (Theorem 1's eps_bar; set it below the XY stability limit)"))
+        "upper limit of eps (Theorem 1's eps_bar; set it below the XY stability limit)"),
+        low=ref("eps_min") + 2 * ref("a"), low_open=True)
     optimiser_start: float | None = param(None, unit="s", description=(
         "tau from which the optimiser runs; negative: T_l + 2 pi/omega"),
-        fmu=(_start_to_fmu, _start_from_fmu))
+        low=0.0, allow_inf=True, fmu="negative_is_none")
     rate_max: float = param(math.inf, unit="1/s", description=(
         "limit of |d eps_hat/d tau|, either law (not in the paper; 0 or inf: none)"),
-        fmu=(_rate_to_fmu, _rate_from_fmu))
+        low=0.0, low_open=True, allow_inf=True, fmu="zero_is_inf")
     law: str = param("paper", unit="", description=(
         "adaptation law: paper (Section III, d eps_hat/d tau = a^2 omega delta eta) | "
-        "robust (Gauss-Newton step on the line metric: converges from any start)"))
+        "robust (Gauss-Newton step on the line metric: converges from any start)"),
+        choices=LAWS)
     robust_target: str = param("mean", unit="", description=(
         "robust law: mean (the dithered scan's mean L_e at the set point) | centre "
-        "(the undithered scan's: eps* of Theorem 1)"))
+        "(the undithered scan's: eps* of Theorem 1)"), choices=ROBUST_TARGETS)
     robust_gain: float = param(200.0, unit="1/s", description=(
-        "robust law: kappa > 0, d eps_hat/d tau = kappa d (d: the Newton step)"))
+        "robust law: kappa > 0, d eps_hat/d tau = kappa d (d: the Newton step)"),
+        low=0.0, low_open=True)
     robust_rate_max: float = param(20.0, unit="1/s", description=(
         "robust law: limit rho > 0 of |d ln eps_hat/d tau| (0 or inf: none)"),
-        fmu=(_rate_to_fmu, _rate_from_fmu))
+        low=0.0, low_open=True, allow_inf=True, fmu="zero_is_inf")
     robust_slope_min: float = param(10.0, unit="nm", description=(
-        "robust law: lower clamp > 0 of the slope estimate dL_e/deps"))
+        "robust law: lower clamp > 0 of the slope estimate dL_e/deps"),
+        low=0.0, low_open=True)
     robust_slope_max: float = param(1e4, unit="nm", description=(
-        "robust law: upper clamp of the slope estimate dL_e/deps (> robust_slope_min)"))
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        a = check_real(self, "a", low=0.0, low_open=True)
-        check_real(self, "omega", low=0.0, low_open=True)
-        check_real(self, "delta", low=0.0, low_open=True)
-        eps_min = check_real(self, "eps_min", low=0.0, low_open=True)
-        check_real(self, "eps_max", low=eps_min + 2.0 * a, low_open=True,
-                   low_is="eps_min + 2 a")
-        check_real(self, "eps_hat0", low=eps_min, high=self.eps_max, low_is="eps_min",
-                   high_is="eps_max")
-        if self.optimiser_start is not None:
-            check_real(self, "optimiser_start", low=0.0, allow_inf=True)
-        check_real(self, "rate_max", low=0.0, low_open=True, allow_inf=True)
-        check_choice(self, "law", LAWS)
-        check_choice(self, "robust_target", ROBUST_TARGETS)
-        check_real(self, "robust_gain", low=0.0, low_open=True)
-        check_real(self, "robust_rate_max", low=0.0, low_open=True, allow_inf=True)
-        slope_min = check_real(self, "robust_slope_min", low=0.0, low_open=True)
-        check_real(self, "robust_slope_max", low=slope_min, low_open=True,
-                   low_is="robust_slope_min")
+        "robust law: upper clamp of the slope estimate dL_e/deps (> robust_slope_min)"),
+        low=ref("robust_slope_min"), low_open=True)
 
     @property
     def dither_period(self) -> float:

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from es_controller_fmu.line_metric import LineMetric
-from es_controller_fmu.params import LineMetricParams, check_real, param
+from es_controller_fmu.param_spec import param
+from es_controller_fmu.params import LineMetricParams
 
 __all__ = ["FixedRateAdapter", "FixedRateParams"]
 
@@ -34,11 +35,10 @@ class FixedRateParams(LineMetricParams):
     Also the line-metric fields of :class:`~es_controller_fmu.params.LineMetricParams`.
     """
 
-    eps_fixed: float = param(unit="1", description="constant scan-rate multiplier eps")
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        check_real(self, "eps_fixed", low=0.0, low_open=True)
+    # No default rate; the FMU starts at 0.016, about the mean adaptive rate of Scenario
+    # One (scenarios set it).
+    eps_fixed: float = param(unit="1", description="constant scan-rate multiplier eps",
+                             low=0.0, low_open=True, fmu_start=0.016)
 
 
 class FixedRateAdapter:

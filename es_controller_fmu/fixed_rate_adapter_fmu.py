@@ -6,8 +6,6 @@ The variables are described in :mod:`es_controller_fmu.adapter_fmu_base`.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
-
 from es_controller_fmu.adapter_fmu_base import AdapterFmuBase
 from es_controller_fmu.fixed_rate import FixedRateAdapter, FixedRateParams
 
@@ -20,6 +18,3 @@ class FixedRateAdapterFmu(AdapterFmuBase):
     description = "Fixed-rate scan-rate adapter for AFM scans: constant eps, tau = eps t"
     adapter_type = FixedRateAdapter
     params_type = FixedRateParams
-    # The dataclass has no default rate; 0.016 is about the mean adaptive rate of
-    # Scenario One. Scenarios set it.
-    fmu_defaults: ClassVar[dict[str, Any]] = {"eps_fixed": 0.016}

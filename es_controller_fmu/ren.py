@@ -52,7 +52,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from es_controller_fmu.line_metric import LineMetric
-from es_controller_fmu.params import LineMetricParams, check_real, param
+from es_controller_fmu.param_spec import param, ref
+from es_controller_fmu.params import LineMetricParams
 
 __all__ = ["RenAdapter", "RenParams", "ren_traversing_speed"]
 
@@ -81,23 +82,21 @@ class RenParams(LineMetricParams):
     Also the line-metric fields of :class:`~es_controller_fmu.params.LineMetricParams`.
     """
 
-    kappa: float = param(1.0, unit="1", description="exponent kappa of the speed reductions")
+    kappa: float = param(1.0, unit="1", description="exponent kappa of the speed reductions",
+                         low=0.0, low_open=True)
     grad_h_star: float = param(50.0, unit="nm/um", description=(
-        "gradient threshold grad h*: slower where |grad_x| exceeds it"))
+        "gradient threshold grad h*: slower where |grad_x| exceeds it"), low=0.0, low_open=True)
     d_star: float = param(3.0, unit="nm", description=(
-        "error threshold d*: slower where |e_z| exceeds it"))
+        "error threshold d*: slower where |e_z| exceeds it"), low=0.0, low_open=True)
     xdot_star: float = param(10.0, unit="um/s", description=(
-        "desired traversing speed xdot*"))
+        "desired traversing speed xdot*"), low=0.0, low_open=True)
     scan_size: float = param(4.0, unit="um", description=(
-        "scan size L: the tip speed along x at eps = 1 is 2 L / T_l (triangular raster)"))
-    eps_min: float = param(1e-3, unit="1", description="lower limit of eps (> 0)")
-    eps_max: float = param(0.2, unit="1", description="upper limit of eps")
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        for name in ("kappa", "grad_h_star", "d_star", "xdot_star", "scan_size", "eps_min"):
-            check_real(self, name, low=0.0, low_open=True)
-        check_real(self, "eps_max", low=self.eps_min, low_open=True, low_is="eps_min")
+        "scan size L: the tip speed along x at eps = 1 is 2 L / T_l (triangular raster)"),
+        low=0.0, low_open=True)
+    eps_min: float = param(1e-3, unit="1", description="lower limit of eps (> 0)",
+                           low=0.0, low_open=True)
+    eps_max: float = param(0.2, unit="1", description="upper limit of eps",
+                           low=ref("eps_min"), low_open=True)
 
     @property
     def nominal_speed(self) -> float:

@@ -33,6 +33,7 @@ from typing import Any
 
 from es_controller_fmu.extremum_seeking import scenario_one_es_params, scenario_two_es_params
 from es_controller_fmu.fixed_rate import FixedRateParams
+from es_controller_fmu.param_spec import fmu_values
 from es_controller_fmu.ren import RenParams
 from plant_models.samples import BentPlane, SigmoidGrating
 from plant_models.scenarios import PlantScenario, raster_comparison, scenario_one, scenario_two
@@ -242,12 +243,7 @@ def plant_parameters(ps: PlantScenario) -> dict[str, Value]:
 
 def adapter_parameters(params: Any) -> dict[str, Value]:
     """FMU parameter values of an adapter parameter dataclass (as its FMU converts them)."""
-    out: dict[str, Value] = {}
-    for f in dataclasses.fields(params):
-        value = getattr(params, f.name)
-        convert = f.metadata["fmu"][0] if f.metadata.get("fmu") else None
-        out[f.name] = convert(value) if convert else value
-    return out
+    return fmu_values(params)
 
 
 def _round_down(value: float, digits: int = 3) -> float:

@@ -11,12 +11,13 @@ twice:
   ``(A, B, C, D)`` of ``G_xo``, ``G_yo`` and ``G_zo`` for both coefficient sets and every
   ``G_zo`` repair (``z_fix``, ``allow_unstable_z``), with the warning or error
   ``plant_models`` gives for each choice;
-- ``adapter_params.h`` for the scan-rate adapters, from the core's parameter dataclass:
-  the parameter table, the FMU conversions (found by probing the fields' converters) and
-  ``__post_init__``'s checks in its order, recorded by wrapping ``check_real`` and
-  ``check_choice`` (bounds made of other parameters are translated from their
-  ``low_is``/``high_is`` text and checked to give Python's value; a String's allowed
-  values are copied), and the built-in performance functions with their defaults;
+- ``adapter_params.h`` for the scan-rate adapters, from the fields'
+  :class:`~es_controller_fmu.param_spec.Parameter` descriptions: the parameter table,
+  the FMU conversions (each field's declared encoding) and the checks in the order
+  ``__post_init__`` makes them (:func:`~es_controller_fmu.param_spec.check_order`;
+  bounds made of other parameters are :class:`~es_controller_fmu.param_spec.Linear`
+  data, written as the same left-to-right sum in C; a String's allowed values are
+  copied), and the built-in performance functions with their defaults;
 - ``<modelIdentifier>.c``, the one translation unit that includes the hand-written C
   model of ``fmus/native/c/`` (see ``native.h`` there);
 - ``modelDescription.xml``, whose units, log categories, variables and model structure
@@ -29,9 +30,7 @@ in them).
 
 from __future__ import annotations
 
-import contextlib
 import copy
-import dataclasses
 import hashlib
 import importlib
 import math
@@ -41,12 +40,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from unittest import mock
 from xml.etree import ElementTree as ET
 
 import fmpy
 
-from fmus.component_base import DEFAULT_STEP, Parameter
+from es_controller_fmu.param_spec import (
+    Linear,
+    Parameter,
+    check_order,
+    fmu_start_values,
+    parameters,
+)
+from fmus.component_base import DEFAULT_STEP
 from plant_models.actuators import COEFFICIENT_SETS, x_actuator, y_actuator, z_actuator
 from plant_models.lti import StateSpace
 
@@ -258,7 +263,7 @@ def variables_header(spec: NativeSpec, root: ET.Element, guid: str) -> str:
     variables = _variables(root)
     if spec.is_adapter:  # checked by adapter_params.h instead
         rows: list[tuple[Parameter, _Variable]] = []
-        defaults = _adapter_fmu_defaults(spec.slave_class())
+        defaults = fmu_start_values(spec.slave_class().params_type)
     else:
         rows = _parameter_rows(spec, variables)
         defaults = {p.name: p.default for p, _ in rows}
@@ -330,125 +335,66 @@ _PERF_KINDS = ("setpoint", "setpoint_speed", "asymmetric_setpoint", "speed_accur
 _PERF_KEYS = ("w", "w_over", "w_under")  # what nat_adapter.c binds
 
 
-def _adapter_fmu_defaults(cls: type) -> dict[str, Any]:
-    """The FMU start values of an adapter wrapper's parameters (as AdapterFmuBase sets them)."""
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(cls.params_type):
-        default = cls.fmu_defaults.get(f.name, f.default)
-        to_fmu = f.metadata["fmu"][0] if f.metadata["fmu"] else None
-        out[f.name] = to_fmu(default) if to_fmu else default
-    return out
+def _bound_c(bound: Linear) -> str:
+    """A bound made of other parameters as the C expression that adds it as
+    :meth:`Linear.evaluate` does (left to right)."""
+    parts: list[str] = []
+    for coefficient, name in bound.terms:
+        magnitude = abs(coefficient)
+        term = f"x[P_{name}]" if magnitude == 1.0 else f"{_c_double(magnitude)} * x[P_{name}]"
+        if parts:
+            parts += ["+" if coefficient > 0 else "-", term]
+        else:
+            parts.append(term if coefficient > 0 else f"-{term}")
+    if bound.constant:
+        parts += ["+", _c_double(bound.constant)]
+    return " ".join(parts)
 
 
-def _converter_kind(f: dataclasses.Field) -> str:
-    """What a field's from_fmu converter does, found by probing it (C has one per kind)."""
-    if f.metadata["unit"] == "":
-        if not f.metadata["fmu"]:
-            return "string"
-        if f.metadata["fmu"][1]("w=1; v=2") == (("v", 2.0), ("w", 1.0)):
-            return "performance_params"
-    elif not f.metadata["fmu"]:
-        return "real"
-    else:
-        conv = f.metadata["fmu"][1]
-        probe = [conv(x) for x in (0.0, 2.5, -1.0)]
-        if probe == [math.inf, 2.5, -1.0]:
-            return "zero_is_inf"
-        if probe[0] == 0.0 and probe[1] == 2.5 and probe[2] is None:
-            return "negative_is_none"
-    raise ValueError(f"{f.name}: its FMU converter has no C counterpart (fmus.native.codegen)")
+def _from_fmu_c(p: Parameter) -> list[str]:
+    """The C of one field's FMU-to-Python conversion (its declared FMU encoding)."""
+    slot = f"v->r[R_{p.name}]"
+    if p.fmi_type == "String":
+        return [f"    x[P_{p.name}] = 0.0; /* a String */"]
+    if p.fmu == "plain":
+        return [f"    x[P_{p.name}] = {slot};"]
+    if p.fmu == "zero_is_inf":
+        return [f"    x[P_{p.name}] = {slot} == 0.0 ? HUGE_VAL : {slot}; /* 0 stands for inf */"]
+    if p.fmu == "negative_is_none":
+        return [f"    x[P_{p.name}] = {slot};",
+                f"    none[P_{p.name}] = {slot} < 0.0; /* negative stands for None */"]
+    raise ValueError(f"{p.name}: a Real with FMU encoding {p.fmu!r} has no C counterpart")
 
 
-def _recorded_checks(params_type: type, values: dict[str, Any]) -> tuple[Any, list[tuple]]:
-    """The params' checks in the order __post_init__ makes them: ``check_real`` calls and
-    the point where the performance function is resolved (recorded by wrapping them)."""
-    import es_controller_fmu.params as params_module
-
-    calls: list[tuple] = []
-    check, normalise = params_module.check_real, params_module.normalise_performance_params
-    check_choice = params_module.check_choice
-
-    def record_check(owner: object, name: str, **kw: Any) -> float:
-        calls.append(("check", f"{type(owner).__name__}.{name}", name, kw))
-        return check(owner, name, **kw)
-
-    def record_choice(owner: object, name: str, choices: tuple[str, ...]) -> str:
-        calls.append(("choice", f"{type(owner).__name__}.{name}", name, tuple(choices)))
-        return check_choice(owner, name, choices)
-
-    def record_performance(value: Any) -> Any:
-        calls.append(("performance",))
-        return normalise(value)
-
-    modules = {importlib.import_module(c.__module__) for c in params_type.__mro__
-               if c.__module__.startswith("es_controller_fmu")}
-    with contextlib.ExitStack() as stack:
-        for module in modules:
-            if getattr(module, "check_real", None) is check:
-                stack.enter_context(mock.patch.object(module, "check_real", record_check))
-            if getattr(module, "check_choice", None) is check_choice:
-                stack.enter_context(mock.patch.object(module, "check_choice", record_choice))
-        stack.enter_context(mock.patch.object(params_module, "normalise_performance_params",
-                                              record_performance))
-        params = params_type(**values)
-    return params, calls
-
-
-def _bound_c(text: str, params: Any, value: float, names: set[str]) -> str:
-    """A bound that comes from other parameters (``low_is="eps_min + 2 a"``) as C, checked
-    to give the value Python computed."""
-    tokens = text.split()
-    c_terms: list[str] = []
-    total: float | None = None  # Python's value, left to right as the C expression
-    sign = 1.0
-    i = 0
-    while i < len(tokens):
-        tok = tokens[i]
-        if tok in ("+", "-"):
-            c_terms.append(tok)
-            sign = 1.0 if tok == "+" else -1.0
-            i += 1
+def _check_real_c(where: str, p: Parameter) -> str:
+    """The C of one Real's check (nat_check_real, the message of ``Parameter.check_field``)."""
+    bounds = []
+    for bound, is_open in ((p.low, p.low_open), (p.high, p.high_open)):
+        if bound is None:
+            bounds += ["0", "0.0", "0"]
             continue
-        if tok in names:
-            c_terms.append(f"x[P_{tok}]")
-            term = float(getattr(params, tok))
-            i += 1
-        else:  # "2 a": a number times a name
-            factor, name = float(tok), tokens[i + 1]
-            if name not in names:
-                raise ValueError(f"bound {text!r}: {name!r} is not a parameter")
-            c_terms.append(f"{_c_double(factor)} * x[P_{name}]")
-            term = factor * float(getattr(params, name))
-            i += 2
-        total = term if total is None else (total + term if sign > 0 else total - term)
-    if total != value:
-        raise ValueError(f"bound {text!r} does not give Python's {value!r}")
-    return " ".join(c_terms)
+        expr = _bound_c(bound) if isinstance(bound, Linear) else _c_double(bound)
+        bounds += ["1", expr, str(int(is_open))]
+    texts = [_c_string(b.text()) if isinstance(b, Linear) else "NULL" for b in (p.low, p.high)]
+    args = ", ".join([_c_string(where), f"x[P_{p.name}]", *bounds, str(int(p.allow_inf)),
+                      *texts, _c_string(p.unit) if p.unit and p.unit != "1" else "NULL"])
+    cond = f"!none[P_{p.name}] && " if p.accepts_none else ""
+    return f"    if ({cond}nat_check_real(inst, report, {args})) return -1;"
 
 
 def adapter_params_header(spec: NativeSpec) -> str:
-    """``adapter_params.h``: parameter table, FMU conversions and the dataclass's checks."""
+    """``adapter_params.h``: parameter table, FMU conversions and the dataclass's checks,
+    from the fields' :class:`~es_controller_fmu.param_spec.Parameter` descriptions."""
     from es_controller_fmu.performance import BUILTIN_PERFORMANCE
 
-    cls = spec.slave_class()
-    params_type = cls.params_type
-    fields = dataclasses.fields(params_type)
-    names = {f.name for f in fields}
-    kinds = {f.name: _converter_kind(f) for f in fields}
-    defaults = _adapter_fmu_defaults(cls)
-    values: dict[str, Any] = {}
-    for f in fields:
-        conv = f.metadata["fmu"][1] if f.metadata["fmu"] else None
-        value = conv(defaults[f.name]) if conv else defaults[f.name]
-        # A field that may be None is recorded with a value, so that its check is seen.
-        values[f.name] = 1.0 if value is None and kinds[f.name] == "negative_is_none" else value
-    params, calls = _recorded_checks(params_type, values)
+    params_type = spec.slave_class().params_type
+    rows = parameters(params_type)
     lines = [
         f"/* adapter_params.h - generated by fmus.native.codegen from "
         f"{params_type.__module__}.{params_type.__name__}",
         " * and es_controller_fmu.performance: do not edit. The parameters by field, their",
         " * FMU-to-Python conversions and __post_init__'s checks in its order. */",
-        "enum { " + "".join(f"P_{f.name}, " for f in fields) + "NAT_N_PARAMETERS };",
+        "enum { " + "".join(f"P_{p.name}, " for p in rows) + "NAT_N_PARAMETERS };",
         "",
         "static const NatBuiltinPerformance NAT_BUILTIN_PERFORMANCE[] = {",
     ]
@@ -471,18 +417,8 @@ def adapter_params_header(spec: NativeSpec) -> str:
         "static void nat_params_from_fmu(const NatValues *v, double *x, int *none) {",
         "    memset(none, 0, NAT_N_PARAMETERS * sizeof *none);",
     ]
-    for f in fields:
-        kind, slot = kinds[f.name], f"v->r[R_{f.name}]"
-        if kind in ("string", "performance_params"):
-            lines.append(f"    x[P_{f.name}] = 0.0; /* a String */")
-        elif kind == "real":
-            lines.append(f"    x[P_{f.name}] = {slot};")
-        elif kind == "zero_is_inf":
-            lines.append(f"    x[P_{f.name}] = {slot} == 0.0 ? HUGE_VAL : {slot}; "
-                         "/* 0 stands for inf */")
-        else:
-            lines.append(f"    x[P_{f.name}] = {slot};")
-            lines.append(f"    none[P_{f.name}] = {slot} < 0.0; /* negative stands for None */")
+    for p in rows:
+        lines += _from_fmu_c(p)
     lines += [
         "}",
         "",
@@ -494,42 +430,22 @@ def adapter_params_header(spec: NativeSpec) -> str:
     perf_args = ("v->s[S_performance], v->s[S_performance_params], x[P_e_z_star], "
                  "NAT_BUILTIN_PERFORMANCE, NAT_N_BUILTIN_PERFORMANCE, "
                  "NAT_BUILTIN_PERFORMANCE_LIST")
-    if "performance_params" in kinds.values():  # parsed by the converter, before any check
+    if any(p.fmu == "pairs" for p in rows):  # parsed by the converter, before any check
         lines.append(f"    if (nat_performance(inst, report, {perf_args}, 1, perf)) return -1;")
-    for call in calls:
-        if call[0] == "performance":
+    for p in check_order(params_type):
+        where = f"{params_type.__name__}.{p.name}"
+        if p.performance:
             lines.append(f"    if (nat_performance(inst, report, {perf_args}, 0, perf)) "
                          "return -1;")
-            continue
-        if call[0] == "choice":
-            _, where, name, choices = call
-            if kinds.get(name) != "string":
-                raise ValueError(f"choice check of {name!r}, which is not a String field")
-            listed = ", ".join(_c_string(c) for c in choices)
+        elif p.choices is not None:
+            listed = ", ".join(_c_string(c) for c in p.choices)
             lines.append(f"    {{ static const char *const choices[] = {{{listed}}};")
             lines.append(f"      if (nat_check_choice(inst, report, {_c_string(where)}, "
-                         f"v->s[S_{name}], choices, {len(choices)}, "
-                         f"{_c_string(str(list(choices)))})) return -1; }}")
-            continue
-        _, where, name, kw = call
-        if name not in names:
-            raise ValueError(f"check of {name!r}, which is not a field")
-        unit = next(f.metadata["unit"] for f in fields if f.name == name)
-        bounds = []
-        for side in ("low", "high"):
-            bound, text = kw.get(side), kw.get(f"{side}_is", "")
-            if bound is None:
-                bounds += ["0", "0.0", "0"]
-                continue
-            expr = _bound_c(text, params, bound, names) if text else _c_double(bound)
-            bounds += ["1", expr, str(int(kw.get(f"{side}_open", False)))]
-        texts = [_c_string(kw[k]) if kw.get(k) else "NULL" for k in ("low_is", "high_is")]
-        args = ", ".join([_c_string(where), f"x[P_{name}]", *bounds,
-                          str(int(kw.get("allow_inf", False))), *texts,
-                          _c_string(unit) if unit and unit != "1" else "NULL"])
-        cond = f"!none[P_{name}] && " if kinds[name] == "negative_is_none" else ""
-        lines.append(f"    if ({cond}nat_check_real(inst, report, {args})) return -1;")
-    if not any(c[0] == "performance" for c in calls):
+                         f"v->s[S_{p.name}], choices, {len(p.choices)}, "
+                         f"{_c_string(str(list(p.choices)))})) return -1; }}")
+        elif p.fmi_type == "Real":
+            lines.append(_check_real_c(where, p))
+    if not any(p.performance for p in rows):
         raise ValueError(f"{params_type.__name__}: the performance function is never resolved")
     lines += ["    return 0;", "}", ""]
     return "\n".join(lines)

@@ -1,9 +1,10 @@
 /*
  * nat_adapter.c - what the scan-rate adapters share (es_controller_fmu): the parameter
- * check of params.check_real with its messages, the performance functions of
- * performance.py (performance_params parsed as parse_performance_params does, the
- * built-ins resolved as resolve_performance does; a user 'module:function' is refused,
- * it can only run in Python) and the line metric of line_metric.py (L_e, L_s, q).
+ * checks of param_spec.Parameter.check_field with their messages, the performance
+ * functions of performance.py (performance_params parsed as parse_performance_params
+ * does, the built-ins resolved as resolve_performance does; a user 'module:function' is
+ * refused, it can only run in Python) and the line metric of line_metric.py (L_e, L_s,
+ * q).
  *
  * The generated adapter_params.h (included after this file) holds the parameter table,
  * the FMU-to-Python conversions and the sequence of checks of the parameter dataclass.
@@ -35,9 +36,9 @@ static const char *nat_repr_str(const char *s, char *buf, size_t size) {
 }
 
 /*
- * params.check_real: value in range, else the message
+ * Parameter.check_field of a Real (param_spec.py): value in range, else the message
  * "<Class>.<name> must be [a finite] real number <range>[ (unit)], got <repr>".
- * low_is/high_is name a bound that comes from other parameters (NULL: none).
+ * low_is/high_is quote a bound made of other parameters (Linear.text; NULL: none).
  */
 static int nat_check_real(const NatInstance *inst, int report, const char *where, double x,
                           int has_low, double low, int low_open, int has_high, double high,
@@ -67,7 +68,7 @@ static int nat_check_real(const NatInstance *inst, int report, const char *where
 }
 
 /*
- * params.check_choice: a String that is one of the allowed values (exactly), else
+ * Parameter.check_field of a String with choices: one of them (exactly), else
  * "<Class>.<name> must be one of ['a', 'b'], got <repr>".
  */
 NAT_MAYBE_UNUSED static int nat_check_choice(const NatInstance *inst, int report,
