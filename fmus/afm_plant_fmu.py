@@ -23,7 +23,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from fmus.component_base import DEFAULT_STEP, ComponentSlave, FmuParameterError, Parameter
+from es_controller_fmu.param_spec import FmuParameterError, Parameter
+from fmus.component_base import DEFAULT_STEP, ComponentSlave
 from plant_models.actuators import COEFFICIENT_SETS, x_actuator, y_actuator, z_actuator
 from plant_models.lti import DiscreteStateSpace, StateSpace
 from plant_models.samples import BentPlane, HeightMap, SigmoidGrating

@@ -3,8 +3,10 @@
 This module's one job is what the four ``plant_models`` wrappers (AFM plant, XY
 controller, Z controller, scan generator) have in common and pythonfmu does not give:
 
-- parameters declared once as :class:`Parameter` rows (name, default, unit,
-  description, range or choices), registered as FMI variables with their unit;
+- parameters declared once as :class:`~es_controller_fmu.param_spec.Parameter` rows
+  (name, default, unit, description, range or choices: the one parameter description
+  the adapters' dataclass fields use too), registered as FMI variables with their unit
+  and checked by :meth:`~es_controller_fmu.param_spec.Parameter.check`;
 - objects built in ``exit_initialization_mode`` from the parameter attributes, where
   a bad value fails that FMI call with a message naming the FMU parameter
   (:meth:`ComponentSlave.configuring`), and warnings of ``plant_models`` (the
@@ -25,24 +27,21 @@ and imports nothing from the rest of ``fmus``.
 
 from __future__ import annotations
 
-import math
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from pythonfmu.enums import Fmi2Status
 
 from es_controller_fmu.fmi_base import UnitSlave
+from es_controller_fmu.param_spec import FmuParameterError, Parameter
 from plant_models.scan_patterns import PATTERNS, ScanPattern, pattern_from_spec
 
 __all__ = [
     "DEFAULT_STEP",
     "SCAN_PARAMETERS",
     "ComponentSlave",
-    "FmuParameterError",
-    "Parameter",
 ]
 
 # The step the discretisations are built for before the first doStep tells the real one
@@ -51,87 +50,6 @@ DEFAULT_STEP = 1e-4
 
 # What the wrapped plant_models constructors raise for a bad value.
 _BUILD_ERRORS = (ValueError, TypeError, ArithmeticError, OSError)
-
-
-class FmuParameterError(ValueError):
-    """An FMU parameter is out of range or malformed; the message names the parameter."""
-
-
-@dataclass(frozen=True)
-class Parameter:
-    """One FMU parameter: its FMI type follows from the type of ``default``.
-
-    Parameters
-    ----------
-    name : str
-        FMI variable name (and attribute name on the slave).
-    default : float or int or bool or str
-        Start value; ``float`` is a Real, ``int`` an Integer, ``bool`` a Boolean,
-        ``str`` a String.
-    description : str
-        One line, published in ``modelDescription.xml``.
-    unit : str, optional
-        Unit of a Real (a key of ``UNIT_DEFINITIONS``); required for Reals.
-    low, high : float, optional
-        Inclusive bounds of a Real or Integer (unless ``low_open``/``high_open``).
-    low_open, high_open : bool
-        The bound is exclusive.
-    choices : tuple of str, optional
-        Allowed values of a String.
-    """
-
-    name: str
-    default: float | int | bool | str
-    description: str
-    unit: str | None = None
-    low: float | None = None
-    high: float | None = None
-    low_open: bool = False
-    high_open: bool = False
-    choices: tuple[str, ...] | None = None
-
-    def __post_init__(self) -> None:
-        if isinstance(self.default, float) and self.unit is None:
-            raise ValueError(f"Real parameter {self.name!r} needs a unit")
-
-    def check(self, owner: str, value: Any) -> float | int | bool | str:
-        """``value`` converted to the parameter's type and checked.
-
-        Raises
-        ------
-        FmuParameterError
-            Naming ``owner`` and the parameter.
-        """
-        where = f"{owner}: parameter {self.name!r}"
-        default = self.default
-        if isinstance(default, bool):
-            return bool(value)
-        if isinstance(default, str):
-            text = str(value).strip()
-            if self.choices is not None and text not in self.choices:
-                raise FmuParameterError(f"{where} must be one of {list(self.choices)}, "
-                                        f"got {value!r}")
-            return text
-        try:
-            number: float | int = int(value) if isinstance(default, int) else float(value)
-        except (TypeError, ValueError, OverflowError):
-            kind = "an Integer" if isinstance(default, int) else "a Real"
-            raise FmuParameterError(f"{where} must be {kind} number, got {value!r}") from None
-        if isinstance(default, int) and number != value:
-            raise FmuParameterError(f"{where} must be an integer, got {value!r}")
-        unit = f" {self.unit}" if self.unit not in (None, "1") else ""
-        if not math.isfinite(number):
-            raise FmuParameterError(f"{where} must be finite, got {value!r}")
-        if self.low is not None and (number < self.low or (self.low_open and number == self.low)):
-            relation = ">" if self.low_open else ">="
-            raise FmuParameterError(f"{where} must be {relation} {self.low:g}{unit}, "
-                                    f"got {value!r}")
-        if self.high is not None and (number > self.high
-                                      or (self.high_open and number == self.high)):
-            relation = "<" if self.high_open else "<="
-            raise FmuParameterError(f"{where} must be {relation} {self.high:g}{unit}, "
-                                    f"got {value!r}")
-        return number
 
 
 # Shared by name between the scan generator and the XY controller (and, for
@@ -148,7 +66,8 @@ SCAN_PARAMETERS: tuple[Parameter, ...] = (
 
 
 class ComponentSlave(UnitSlave):
-    """A ``UnitSlave`` whose parameters come from a :class:`Parameter` table.
+    """A ``UnitSlave`` whose parameters come from a
+    :class:`~es_controller_fmu.param_spec.Parameter` table.
 
     Subclasses set :attr:`parameters`, register their inputs and outputs in
     ``__init__`` and implement :meth:`configure`, which builds the ``plant_models``
@@ -165,11 +84,11 @@ class ComponentSlave(UnitSlave):
         self.build_warnings: list[str] = []
         for p in self.parameters:
             setattr(self, p.name, p.default)
-            if isinstance(p.default, bool):
+            if p.fmi_type == "Boolean":
                 self.add_boolean(p.name, "parameter", description=p.description)
-            elif isinstance(p.default, int):
+            elif p.fmi_type == "Integer":
                 self.add_integer(p.name, "parameter", description=p.description)
-            elif isinstance(p.default, str):
+            elif p.fmi_type == "String":
                 self.add_string(p.name, "parameter", description=p.description)
             else:
                 self.add_real(p.name, "parameter", unit=str(p.unit), description=p.description)

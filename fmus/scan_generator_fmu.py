@@ -15,7 +15,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from fmus.component_base import SCAN_PARAMETERS, ComponentSlave, Parameter
+from es_controller_fmu.param_spec import Parameter
+from fmus.component_base import SCAN_PARAMETERS, ComponentSlave
 
 __all__ = ["ScanGeneratorFmu"]
 

@@ -24,7 +24,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from fmus.component_base import DEFAULT_STEP, SCAN_PARAMETERS, ComponentSlave, Parameter
+from es_controller_fmu.param_spec import Parameter
+from fmus.component_base import DEFAULT_STEP, SCAN_PARAMETERS, ComponentSlave
 from plant_models.actuators import COEFFICIENT_SETS
 from plant_models.controllers import xy_controllers
 from plant_models.stability import xy_stability_limit

@@ -16,7 +16,8 @@ from __future__ import annotations
 import warnings
 from typing import Any
 
-from fmus.component_base import DEFAULT_STEP, ComponentSlave, Parameter
+from es_controller_fmu.param_spec import Parameter
+from fmus.component_base import DEFAULT_STEP, ComponentSlave
 from plant_models.actuators import COEFFICIENT_SETS, z_actuator
 from plant_models.controllers import IntegralController
 from plant_models.stability import check_closed_loop
