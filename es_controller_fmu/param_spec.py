@@ -193,6 +193,8 @@ class Parameter:
     def __post_init__(self) -> None:
         if isinstance(self.default, float) and self.unit is None:
             raise ValueError(f"Real parameter {self.name!r} needs a unit")
+        if self.choices is not None and self.fmi_type != "String":
+            raise ValueError(f"{self.name!r}: only a String parameter has choices")
         if self.fmu not in FMU_ENCODINGS:
             raise ValueError(f"{self.name!r}: FMU encoding {self.fmu!r} is not one of "
                              f"{list(FMU_ENCODINGS)}")
@@ -267,14 +269,15 @@ class Parameter:
         elif self.fmi_type == "Real" and not (value is None and self.accepts_none):
             object.__setattr__(owner, self.name, self._checked_real(where, value, owner))
 
-    def bound_value(self, bound: Bound, owner: Any) -> float | None:
-        """A bound's value for ``owner`` (its referred parameters already checked)."""
+    @staticmethod
+    def _bound_value(bound: Bound, owner: Any) -> float | None:
+        # For owner, whose fields the bound refers to are checked already (check_order).
         if isinstance(bound, Linear):
             return bound.evaluate({n: getattr(owner, n) for n in bound.names})
         return bound
 
     def _checked_real(self, where: str, value: Any, owner: Any) -> float:
-        low, high = self.bound_value(self.low, owner), self.bound_value(self.high, owner)
+        low, high = self._bound_value(self.low, owner), self._bound_value(self.high, owner)
         lo = "" if low is None else (f"> {low:g}" if self.low_open else f">= {low:g}")
         hi = "" if high is None else (f"< {high:g}" if self.high_open else f"<= {high:g}")
         lo += f" ({self.low.text()})" if isinstance(self.low, Linear) else ""

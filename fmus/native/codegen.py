@@ -5,7 +5,7 @@ into what the C compiler and the FMU archive need, so that no number or name is 
 twice:
 
 - ``variables.h`` per FMU, from the wrapper's own model description and
-  :class:`~fmus.component_base.Parameter` table: value references, slots, start values
+  :class:`~es_controller_fmu.param_spec.Parameter` table: value references, slots, start values
   and every parameter's check (bounds, choices) with the wrapper's message texts;
 - ``actuator_data.h``, from :mod:`plant_models.actuators`: the balanced realisations
   ``(A, B, C, D)`` of ``G_xo``, ``G_yo`` and ``G_zo`` for both coefficient sets and every

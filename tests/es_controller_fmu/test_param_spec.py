@@ -61,6 +61,11 @@ def test_a_bound_on_an_unknown_parameter_is_refused() -> None:
         check_order(Bad)
 
 
+def test_only_a_string_has_choices() -> None:
+    with pytest.raises(ValueError, match="'x': only a String parameter has choices"):
+        Parameter("x", 1.0, "x", unit="1", choices=("1", "2"))
+
+
 def test_an_unknown_fmu_encoding_is_refused() -> None:
     with pytest.raises(ValueError, match="FMU encoding 'base64' is not one of"):
         Parameter("x", 1.0, "x", unit="1", fmu="base64")

@@ -1,8 +1,8 @@
 /*
  * nat_params.c - checked parameter values, refused with the messages of the Python
- * wrappers (fmus/component_base.py, Parameter.check): a parameter is checked when the
- * model reads it, so a parameter the settings do not use (a grating parameter with
- * sample = bent_plane) is not checked, as in Python.
+ * wrappers (Parameter.check in es_controller_fmu/param_spec.py): a parameter is checked
+ * when the model reads it, so a parameter the settings do not use (a grating parameter
+ * with sample = bent_plane) is not checked, as in Python.
  *
  * Every function returns 0 for a good value and -1 for a bad one; with report != 0 the
  * refusal is sent to the FMI logger, naming the FMU and the parameter.
