@@ -99,6 +99,8 @@ class Linear:
         return Linear(tuple((float(factor) * c, n) for c, n in self.terms),
                       float(factor) * self.constant)
 
+    __mul__ = __rmul__
+
     @property
     def names(self) -> tuple[str, ...]:
         """The parameters the bound refers to."""

@@ -33,8 +33,9 @@ ADAPTER_PARAMS = (ExtremumSeekingParams, FixedRateParams, RenParams)
     (ref("eps_min"), "eps_min", 0.001),
     (ref("eps_min") + 2 * ref("a"), "eps_min + 2 a", 0.001 + 2.0 * 0.5),
     (ref("eps_max") - ref("a"), "eps_max - a", 0.2 - 0.5),
+    (ref("a") * 3 - ref("eps_max"), "3 a - eps_max", 3.0 * 0.5 - 0.2),
     (ref("a") + 1.5, "a + 1.5", 0.5 + 1.5),
-], ids=["ref", "sum", "difference", "constant"])
+], ids=["ref", "sum", "difference", "product-first", "constant"])
 def test_a_bound_is_data_with_its_text_and_value(bound: Linear, text: str,
                                                  value: float) -> None:
     values = {"eps_min": 0.001, "a": 0.5, "eps_max": 0.2}
