@@ -305,6 +305,13 @@ class SimDaq(VirtualDriverBase):
 
     def _death(self) -> str:
         code = self._proc.poll() if self._proc is not None else None
+        if code is None and self._proc is not None:
+            # Its end was seen (a closed pipe, a dead exchange) a moment before the
+            # process is reaped: give it that moment, so a kill is named as one.
+            try:
+                code = self._proc.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                code = None
         said = self._last_words()
         if said:
             return (f"virtual DAQ process (pid {self.pid}): {said}; the plant is gone, "
