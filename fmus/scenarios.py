@@ -3,7 +3,7 @@
 This module's one job is *what* each ``.ssp`` file of ``python -m fmus.build`` holds
 (and, by :func:`native_scenario`, what its ``<name>_native.ssp`` variant swaps in);
 :mod:`fmus.ssp_writer` decides how it is written. The physical values come from
-:mod:`plant_models.scenarios` and the adapter tunings from :mod:`es_controller_fmu`, so a
+:mod:`plant_models.scenes` and the adapter tunings from :mod:`es_controller_fmu`, so a
 scenario file and the monolithic reference simulator run the same loop by construction.
 
 Two values are derived here rather than typed in:
@@ -36,7 +36,7 @@ from es_controller_fmu.fixed_rate import FixedRateParams
 from es_controller_fmu.param_spec import fmu_values
 from es_controller_fmu.ren import RenParams
 from plant_models.samples import BentPlane, SigmoidGrating
-from plant_models.scenarios import PlantScenario, raster_comparison, scenario_one, scenario_two
+from plant_models.scenes import Scene, raster_comparison, scenario_one, scenario_two
 from plant_models.stability import StabilityLimit, xy_stability_limit
 
 __all__ = [
@@ -155,7 +155,7 @@ class ScenarioDef:
     signals: Mapping[str, str]
     step_size: float
     stop_time: float
-    plant_scenario: PlantScenario
+    scene: Scene
     stability: StabilityLimit
     # The scan settings declared once for the whole scenario; the SSP writer fans each out
     # to every component with a parameter of that name (a component's own copy must agree).
@@ -174,7 +174,7 @@ class ScenarioRecipe:
     """How a scenario is made: the physical scene, the adapter and its settings."""
 
     title: str
-    plant: Callable[[], PlantScenario]
+    plant: Callable[[], Scene]
     adapter: str  # a key of ADAPTER_FMUS
     adapter_params: Callable[..., Any]  # a params factory taking keyword overrides
     adapter_overrides: Mapping[str, Any] = field(default_factory=dict)
@@ -218,14 +218,14 @@ SCENARIOS: Mapping[str, ScenarioRecipe] = MappingProxyType({
 
 
 # -- plant_models -> FMU parameters ------------------------------------------------------------
-def scan_parameters(ps: PlantScenario) -> dict[str, Value]:
+def scan_parameters(ps: Scene) -> dict[str, Value]:
     """The shared scan settings (scan generator, XY controller) of a plant scenario."""
     p = ps.pattern
     return {"pattern": p.name, "scan_size": p.size, "line_period": p.line_period,
             "n_lines": p.n_lines}
 
 
-def plant_parameters(ps: PlantScenario) -> dict[str, Value]:
+def plant_parameters(ps: Scene) -> dict[str, Value]:
     """``AfmPlantFmu`` parameters of a plant scenario (actuators and sample)."""
     out: dict[str, Value] = {"coefficients": ps.actuators.coefficients,
                              "z_fix": ps.actuators.z_fix}
@@ -319,7 +319,7 @@ def scenario(name: str) -> ScenarioDef:
                            "eps_min": "adapter.eps_fixed" if recipe.adapter == "fixed"
                            else "adapter.eps_min",
                            "sample_period": "xy_controller.sample_period"}),
-                       step_size=ps.h, stop_time=stop_time, plant_scenario=ps,
+                       step_size=ps.h, stop_time=stop_time, scene=ps,
                        stability=limit,
                        scan_settings=MappingProxyType(scan_parameters(ps)))
 
@@ -337,7 +337,7 @@ def native_scenario(sc: ScenarioDef) -> ScenarioDef | None:
     native plant cannot simulate the scenario's sample (a height map: its spline stays in
     Python).
     """
-    if not isinstance(sc.plant_scenario.sample, BentPlane | SigmoidGrating):
+    if not isinstance(sc.scene.sample, BentPlane | SigmoidGrating):
         return None
     components = tuple(dataclasses.replace(c, fmu=NATIVE_FMUS.get(c.fmu, c.fmu))
                        for c in sc.components)

@@ -6,8 +6,8 @@ Actuator models (:mod:`~plant_models.actuators`), LTI plumbing
 (:mod:`~plant_models.scan_patterns`) and the internal models their references need
 (:mod:`~plant_models.internal_models`), sample topographies
 (:mod:`~plant_models.samples`), closed-loop stability
-(:mod:`~plant_models.stability`) and the scenarios of the paper
-(:mod:`~plant_models.scenarios`).
+(:mod:`~plant_models.stability`) and the physical scenes of the paper's scenarios
+(:mod:`~plant_models.scenes`).
 """
 
 from plant_models.actuators import (
@@ -48,9 +48,9 @@ from plant_models.scan_patterns import (
     pattern_from_spec,
     tri,
 )
-from plant_models.scenarios import (
+from plant_models.scenes import (
     ActuatorOptions,
-    PlantScenario,
+    Scene,
     raster_comparison,
     scenario_one,
     scenario_two,
@@ -84,9 +84,9 @@ __all__ = [
     "InternalModelController",
     "Lissajous",
     "ModelDefinitionError",
-    "PlantScenario",
     "Sample",
     "ScanPattern",
+    "Scene",
     "SigmoidGrating",
     "SinusoidalRaster",
     "Spiral",

@@ -24,7 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from .lti import DiscreteStateSpace
-from .scenarios import PlantScenario
+from .scenes import Scene
 from .stability import EpsRangeError
 
 __all__ = ["COLUMNS", "UNITS", "AdapterLike", "ReferenceSimulator", "SimulationDivergedError",
@@ -77,7 +77,7 @@ class ReferenceSimulator:
 
     Parameters
     ----------
-    scenario : PlantScenario
+    scenario : Scene
         Pattern, sample, actuators, gains and step ``h``.
     adapter : AdapterLike
         The scan-rate law (fresh: the simulator does not reset it).
@@ -91,7 +91,7 @@ class ReferenceSimulator:
         with :class:`SimulationDivergedError` if a signal becomes non-finite.
     """
 
-    def __init__(self, scenario: PlantScenario, adapter: AdapterLike, *, scans: int = 1,
+    def __init__(self, scenario: Scene, adapter: AdapterLike, *, scans: int = 1,
                  eps_max: float | None = None) -> None:
         if scans < 1:
             raise ValueError(f"scans must be >= 1, not {scans}")

@@ -2,8 +2,8 @@
 
 :func:`reproduce` builds the scenarios, runs the plan of :mod:`.plan` (full, or
 ``--quick``) on the sweep machinery of :mod:`cosim_master.sweep`, draws the figures
-(:mod:`.scenario_one`: sim1_1, sim1_2, sim1_4; :mod:`.raster`: sim3_1, sim3_2;
-:mod:`.scenario_two`: sim2_1, sim2_2, sim2_4; :mod:`.basin`: robust_basin, the two
+(:mod:`.sim1`: sim1_1, sim1_2, sim1_4; :mod:`.sim3`: sim3_1, sim3_2;
+:mod:`.sim2`: sim2_1, sim2_2, sim2_4; :mod:`.basin`: robust_basin, the two
 adaptation laws of the ES adapter) and writes ``results.md``
 (:mod:`.results`). The paper's own formulas are in :mod:`.theory`, the measurements in
 :mod:`.metrics`. ``cosim reproduce`` is :mod:`.command`.

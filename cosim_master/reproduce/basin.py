@@ -29,7 +29,7 @@ from .plan import ReproduceConfig
 from .plotting import COLOURS, new_figure, save
 from .results import FigureResult
 from .runset import MissingRun, RunSet
-from .scenario_one import CONVERGED, steady_start
+from .sim1 import CONVERGED, steady_start
 
 __all__ = ["SETTLED", "SyntheticRun", "adapter_fmu", "basin_grid", "basin_params",
            "robust_basin", "synthetic_scan"]

@@ -27,7 +27,7 @@ from cosim_master.sweep.cluster import open_client
 from cosim_master.sweep.executor import Log, find_finished, run_points
 from cosim_master.sweep.table import table_rows, write_table
 
-from . import basin, raster, scenario_one, scenario_two
+from . import basin, sim1, sim2, sim3
 from .plan import FIGURES, STEP, Plan, ReproduceConfig, make_plan
 from .results import FigureResult, write_results
 from .runset import MissingRun, RunSet
@@ -37,14 +37,14 @@ __all__ = ["FIGURE_MAKERS", "RUN_COLUMNS", "ReproduceResult", "ensure_build", "r
 FigureMaker = Callable[[RunSet, ReproduceConfig, Path], FigureResult]
 
 FIGURE_MAKERS: dict[str, FigureMaker] = {
-    "sim1_1": scenario_one.sim1_1,
-    "sim1_2": scenario_one.sim1_2,
-    "sim1_4": scenario_one.sim1_4,
-    "sim3_1": raster.sim3_1,
-    "sim3_2": raster.sim3_2,
-    "sim2_1": scenario_two.sim2_1,
-    "sim2_2": scenario_two.sim2_2,
-    "sim2_4": scenario_two.sim2_4,
+    "sim1_1": sim1.sim1_1,
+    "sim1_2": sim1.sim1_2,
+    "sim1_4": sim1.sim1_4,
+    "sim3_1": sim3.sim3_1,
+    "sim3_2": sim3.sim3_2,
+    "sim2_1": sim2.sim2_1,
+    "sim2_2": sim2.sim2_2,
+    "sim2_4": sim2.sim2_4,
     "robust_basin": basin.robust_basin,
 }
 

@@ -12,7 +12,7 @@ hours of the FMUs through the master one at a time.
 Measured per scan, over the second half of the (forward) scan: mean
 ``|eps_hat/eps* - 1|`` against the paper's ``eps*(N, tau)`` (Scenario One) or the
 optimum estimated from a fixed-rate scan, ``eps_fixed e_z*/L_k`` per line (Scenario Two,
-as :func:`~cosim_master.reproduce.scenario_two.estimated_optimum`), and the mean and
+as :func:`~cosim_master.reproduce.sim2.estimated_optimum`), and the mean and
 spread (std) of ``L_e``. A scan of the paper's law that is still running at 1.6 times
 the duration of a scan at ``eps = 0.015`` is stopped there: it has fallen into the cycle
 between ``eps_min`` and ``eps_max`` (its second half is then not measured). A scan
@@ -118,7 +118,7 @@ def _plant_and_adapter(case: Case) -> tuple[object, object]:
         scenario_one_es_params,
         scenario_two_es_params,
     )
-    from plant_models.scenarios import scenario_one, scenario_two
+    from plant_models.scenes import scenario_one, scenario_two
 
     one = case.scenario == "one"
     plant = (scenario_one if one else scenario_two)(case.n_lines)

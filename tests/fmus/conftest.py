@@ -8,7 +8,7 @@ import pytest
 
 from es_controller_fmu import scenario_one_es_params, scenario_two_es_params
 from plant_models.closed_loop import SimulationResult
-from plant_models.scenarios import PlantScenario, scenario_one, scenario_two
+from plant_models.scenes import Scene, scenario_one, scenario_two
 from tests.fmus.support import reference_run
 
 
@@ -24,7 +24,7 @@ _RECORD_T_END = 0.3
 
 
 @pytest.fixture(scope="session", params=["one", "two"], ids=["scenario1", "scenario2"])
-def recorded(request: pytest.FixtureRequest) -> tuple[PlantScenario, SimulationResult]:
+def recorded(request: pytest.FixtureRequest) -> tuple[Scene, SimulationResult]:
     """A plant scenario and a reference run of it (every communication point)."""
     if request.param == "one":
         ps, params = scenario_one(), scenario_one_es_params(eps_max=0.2)

@@ -25,7 +25,7 @@ from fmus.scenarios import plant_parameters, scan_parameters
 from plant_models.actuators import UnstableModelWarning
 from plant_models.closed_loop import ReferenceSimulator, SimulationResult
 from plant_models.lti import DiscreteStateSpace
-from plant_models.scenarios import PlantScenario
+from plant_models.scenes import Scene
 
 __all__ = ["FmuInstance", "delayed_reference_run", "initialisation_error", "max_relative_error",
            "reference_run", "relative_rms", "scenario_params"]
@@ -132,7 +132,7 @@ class FmuInstance:
         self.slave.freeInstance()
 
 
-def scenario_params(ps: PlantScenario) -> dict[str, dict[str, Any]]:
+def scenario_params(ps: Scene) -> dict[str, dict[str, Any]]:
     """FMU parameters of the four plant-side components for a plant scenario."""
     return {"plant": plant_parameters(ps),
             "xy_controller": {**scan_parameters(ps), "xy_gain": ps.xy_gain},
@@ -174,7 +174,7 @@ def relative_rms(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b ** 2)))
 
 
-def reference_run(ps: PlantScenario, params: ExtremumSeekingParams,
+def reference_run(ps: Scene, params: ExtremumSeekingParams,
                   t_end: float) -> SimulationResult:
     """The monolithic reference simulator (Gauss-Seidel order) with the ES adapter."""
     with warnings.catch_warnings():
@@ -183,7 +183,7 @@ def reference_run(ps: PlantScenario, params: ExtremumSeekingParams,
         return sim.run(t_end=t_end)
 
 
-def delayed_reference_run(ps: PlantScenario, params: ExtremumSeekingParams,
+def delayed_reference_run(ps: Scene, params: ExtremumSeekingParams,
                           n_steps: int, *, delayed: bool = True) -> dict[str, np.ndarray]:
     """The reference loop with libcosim's Jacobi order: ``r(tau_{k-1})`` at step ``k``.
 

@@ -14,7 +14,7 @@ from plant_models.actuators import UnstableModelWarning, x_actuator, y_actuator,
 from plant_models.closed_loop import SimulationResult
 from plant_models.lti import DiscreteStateSpace
 from plant_models.samples import SigmoidGrating
-from plant_models.scenarios import PlantScenario
+from plant_models.scenes import Scene
 from tests.fmus.support import (
     FmuInstance,
     initialisation_error,
@@ -42,7 +42,7 @@ def _drive(n: int, seed: int) -> dict[str, np.ndarray]:
 
 
 def test_replays_the_reference_plant(plant: Path,
-                                     recorded: tuple[PlantScenario, SimulationResult]) -> None:
+                                     recorded: tuple[Scene, SimulationResult]) -> None:
     ps, run = recorded
     fmu = FmuInstance(plant, scenario_params(ps)["plant"])
     try:

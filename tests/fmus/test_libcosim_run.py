@@ -51,7 +51,7 @@ def test_first_five_lines_agree_with_the_reference_simulator(
     n = libcosim_run.steps
     assert libcosim_run.column("adapter.tau")[-1] >= FIVE_LINES
     assert 20_000 < n < 30_000  # eps ~ 0.02: about 2.5 s of physical time
-    ref = reference_run(scenario_one_def.plant_scenario, _es_params(scenario_one_def),
+    ref = reference_run(scenario_one_def.scene, _es_params(scenario_one_def),
                         t_end=n * 1e-4)
     # libcosim's rows are t = h ... n h; the reference's t = 0 ... n h.
     assert np.allclose(libcosim_run.column("time"), ref.column("time")[1:n + 1], rtol=1e-12)
@@ -69,7 +69,7 @@ def test_first_five_lines_agree_with_the_reference_simulator(
 def test_libcosim_is_the_reference_loop_with_a_one_step_reference_delay(
         libcosim_run: LibcosimResult, scenario_one_def: ScenarioDef) -> None:
     n = libcosim_run.steps
-    delayed = delayed_reference_run(scenario_one_def.plant_scenario,
+    delayed = delayed_reference_run(scenario_one_def.scene,
                                     _es_params(scenario_one_def), n)
     for name, col in COMPARED.items():
         got = libcosim_run.column(col)
@@ -82,8 +82,8 @@ def test_the_delayed_loop_without_delay_is_the_reference_simulator(
         scenario_one_def: ScenarioDef) -> None:
     # Guards the test's own copy of the loop: undelayed, it is ReferenceSimulator exactly.
     params = _es_params(scenario_one_def)
-    ours = delayed_reference_run(scenario_one_def.plant_scenario, params, 3000, delayed=False)
-    ref = reference_run(scenario_one_def.plant_scenario, params, t_end=0.3)
+    ours = delayed_reference_run(scenario_one_def.scene, params, 3000, delayed=False)
+    ref = reference_run(scenario_one_def.scene, params, t_end=0.3)
     for name in ("e_z", "eps", "tau", "p_x", "u_y", "u_z"):
         assert np.array_equal(ours[name], ref.column(name)), name
 

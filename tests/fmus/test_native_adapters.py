@@ -38,7 +38,7 @@ from es_controller_fmu.es_adapter_fmu import ExtremumSeekingAdapterFmu
 from es_controller_fmu.fixed_rate_adapter_fmu import FixedRateAdapterFmu
 from fmus.scenarios import adapter_parameters
 from plant_models.closed_loop import SimulationResult
-from plant_models.scenarios import PlantScenario
+from plant_models.scenes import Scene
 from tests.fmus.support import FmuInstance, initialisation_error
 
 pytestmark = pytest.mark.fmu
@@ -203,7 +203,7 @@ def test_fixed_rate_adapter_is_bit_identical_to_the_core(paths: dict[str, Path],
 
 
 def test_es_adapter_replays_the_recorded_scenario(
-        paths: dict[str, Path], recorded: tuple[PlantScenario, SimulationResult]) -> None:
+        paths: dict[str, Path], recorded: tuple[Scene, SimulationResult]) -> None:
     # The reference simulator's own ES core made eps and tau from this e_z.
     ps, run = recorded
     params = (scenario_one_es_params if ps.pattern.name == "raster"

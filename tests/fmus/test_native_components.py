@@ -24,7 +24,7 @@ from fmpy.fmi1 import FMICallException
 
 from plant_models.closed_loop import SimulationResult
 from plant_models.scan_patterns import PATTERNS, pattern_from_spec
-from plant_models.scenarios import PlantScenario
+from plant_models.scenes import Scene
 from plant_models.stability import xy_stability_limit
 from tests.fmus.support import (
     FmuInstance,
@@ -86,7 +86,7 @@ def _xy_signals(n: int, seed: int) -> dict[str, np.ndarray]:
 
 # -- recorded closed-loop signals ------------------------------------------------------------
 def test_plant_replays_the_recorded_scenario(paths: dict[str, Path],
-                                             recorded: tuple[PlantScenario, SimulationResult]
+                                             recorded: tuple[Scene, SimulationResult]
                                              ) -> None:
     ps, run = recorded
     inputs = {u: run.column(u) for u in ("u_x", "u_y", "u_z")}
@@ -101,7 +101,7 @@ def test_plant_replays_the_recorded_scenario(paths: dict[str, Path],
 
 
 def test_xy_controller_replays_the_recorded_scenario(
-        paths: dict[str, Path], recorded: tuple[PlantScenario, SimulationResult]) -> None:
+        paths: dict[str, Path], recorded: tuple[Scene, SimulationResult]) -> None:
     ps, run = recorded
     params = scenario_params(ps)["xy_controller"]
     native, python = _both(paths, "XyControllerNative", "XyControllerFmu", params,
@@ -112,7 +112,7 @@ def test_xy_controller_replays_the_recorded_scenario(
 
 
 def test_z_controller_replays_the_recorded_scenario(
-        paths: dict[str, Path], recorded: tuple[PlantScenario, SimulationResult]) -> None:
+        paths: dict[str, Path], recorded: tuple[Scene, SimulationResult]) -> None:
     ps, run = recorded
     native, python = _both(paths, "ZControllerNative", "ZControllerFmu",
                            scenario_params(ps)["z_controller"], {"e_z": run.column("e_z")},
@@ -122,7 +122,7 @@ def test_z_controller_replays_the_recorded_scenario(
 
 
 def test_scan_generator_replays_the_recorded_scenario(
-        paths: dict[str, Path], recorded: tuple[PlantScenario, SimulationResult]) -> None:
+        paths: dict[str, Path], recorded: tuple[Scene, SimulationResult]) -> None:
     ps, run = recorded
     fmu = FmuInstance(paths["ScanGeneratorNative"], scenario_params(ps)["scan_generator"])
     try:

@@ -30,7 +30,7 @@ from fmus.native.build_native import CFLAGS, build_native_fmus
 from fmus.native.codegen import NATIVE_SPECS, fmi_headers_dir
 from fmus.scenarios import ADAPTER_FMUS, COMPONENT_FMUS, NATIVE_FMUS
 from plant_models.lti import DiscreteStateSpace
-from plant_models.scenarios import scenario_one
+from plant_models.scenes import scenario_one
 
 pytestmark = pytest.mark.fmu
 

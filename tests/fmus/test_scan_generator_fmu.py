@@ -9,7 +9,7 @@ import pytest
 
 from plant_models.closed_loop import SimulationResult
 from plant_models.scan_patterns import PATTERNS, pattern_from_spec
-from plant_models.scenarios import PlantScenario
+from plant_models.scenes import Scene
 from tests.fmus.support import (
     FmuInstance,
     initialisation_error,
@@ -39,7 +39,7 @@ def _evaluate(fmu: FmuInstance, taus: np.ndarray) -> tuple[np.ndarray, list[int]
 
 
 def test_replays_the_reference_scan(generator: Path,
-                                    recorded: tuple[PlantScenario, SimulationResult]) -> None:
+                                    recorded: tuple[Scene, SimulationResult]) -> None:
     ps, run = recorded
     fmu = FmuInstance(generator, scenario_params(ps)["scan_generator"])
     try:

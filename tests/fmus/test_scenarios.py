@@ -32,7 +32,7 @@ def definitions() -> dict[str, ScenarioDef]:
 def test_eps_max_sits_below_the_sampled_xy_stability_limit(definitions: dict[str, ScenarioDef],
                                                            name: str) -> None:
     sd = definitions[name]
-    limit = xy_stability_limit(sd.plant_scenario.pattern, h=1e-4).eps_bar
+    limit = xy_stability_limit(sd.scene.pattern, h=1e-4).eps_bar
     assert sd.stability.eps_bar == limit
     adapter = sd.component("adapter").parameters
     if "eps_max" in adapter:
@@ -45,7 +45,7 @@ def test_eps_max_sits_below_the_sampled_xy_stability_limit(definitions: dict[str
 def test_component_parameters_rebuild_the_plant_scenario(definitions: dict[str, ScenarioDef],
                                                          name: str) -> None:
     sd = definitions[name]
-    ps = sd.plant_scenario
+    ps = sd.scene
     scan = sd.component("scan_generator").parameters
     pattern = pattern_from_spec(scan["pattern"], size=scan["scan_size"],
                                 line_period=scan["line_period"], n_lines=scan["n_lines"])
@@ -98,7 +98,7 @@ def test_fixed_rates_are_the_mean_adaptive_rates(definitions: dict[str, Scenario
         for k, v in sd.component("adapter").parameters.items()})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnstableModelWarning)
-        run = ReferenceSimulator(sd.plant_scenario, ExtremumSeekingAdapter(params)).run(
+        run = ReferenceSimulator(sd.scene, ExtremumSeekingAdapter(params)).run(
             record_every=1000)
     assert run.complete
     assert FIXED_RATES[fixed] == pytest.approx(run.tau_end / run.t_end, rel=2e-3)

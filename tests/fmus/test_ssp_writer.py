@@ -41,7 +41,7 @@ def test_master_loader_reads_the_scenario(build_dir: Path, definitions: dict[str
     assert loaded.experiment.step_size == 1e-4
     assert loaded.experiment.start_time == 0.0
     assert loaded.experiment.stop_time == sd.stop_time
-    pattern = sd.plant_scenario.pattern
+    pattern = sd.scene.pattern
     eps_lower = sd.component("adapter").parameters.get(
         "eps_fixed", sd.component("adapter").parameters.get("eps_min"))
     assert loaded.experiment.stop_time > pattern.tau_end / eps_lower

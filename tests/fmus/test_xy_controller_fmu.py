@@ -11,7 +11,7 @@ from fmpy.fmi1 import FMICallException
 from plant_models.closed_loop import SimulationResult
 from plant_models.controllers import xy_controllers
 from plant_models.scan_patterns import SinusoidalRaster, Spiral
-from plant_models.scenarios import PlantScenario
+from plant_models.scenes import Scene
 from tests.fmus.support import (
     FmuInstance,
     initialisation_error,
@@ -53,7 +53,7 @@ def _truth(pattern: object, signals: dict[str, np.ndarray], steps: np.ndarray,
 
 
 def test_replays_the_reference_controllers(xy: Path,
-                                           recorded: tuple[PlantScenario, SimulationResult]
+                                           recorded: tuple[Scene, SimulationResult]
                                            ) -> None:
     ps, run = recorded
     fmu = FmuInstance(xy, scenario_params(ps)["xy_controller"])

@@ -9,7 +9,7 @@ import pytest
 
 from plant_models.closed_loop import SimulationResult
 from plant_models.controllers import IntegralController
-from plant_models.scenarios import PlantScenario
+from plant_models.scenes import Scene
 from tests.fmus.support import (
     FmuInstance,
     initialisation_error,
@@ -26,7 +26,7 @@ def zc(fmu_paths: dict[str, Path]) -> Path:
 
 
 def test_replays_the_reference_controller(zc: Path,
-                                          recorded: tuple[PlantScenario, SimulationResult]
+                                          recorded: tuple[Scene, SimulationResult]
                                           ) -> None:
     ps, run = recorded
     fmu = FmuInstance(zc, scenario_params(ps)["z_controller"])

@@ -70,7 +70,7 @@ class ModelPlantSource:
     Parameters
     ----------
     scenario : {"scenario_one", "scenario_two", "raster_comparison"}
-        Which :mod:`plant_models.scenarios` factory gives the actuators and the sample.
+        Which :mod:`plant_models.scenes` factory gives the actuators and the sample.
     closes_z : bool
         Close the Z loop inside the process with the scenario's integral controller.
     """
@@ -216,10 +216,10 @@ class _ModelPlant:
 
     def __init__(self, source: ModelPlantSource, outputs: tuple[str, ...],
                  inputs: tuple[str, ...], h: float) -> None:
-        import plant_models.scenarios as scenarios
+        import plant_models.scenes as scenes
         from plant_models.lti import DiscreteStateSpace
 
-        factory = getattr(scenarios, source.scenario, None)
+        factory = getattr(scenes, source.scenario, None)
         if source.scenario not in MODEL_SCENARIOS or factory is None:
             raise ValueError(f"plant_models scenario must be scenario_one, scenario_two or "
                              f"raster_comparison, not {source.scenario!r}")

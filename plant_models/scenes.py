@@ -1,8 +1,10 @@
-"""The physical side of the paper's simulation scenarios, as frozen dataclasses.
+"""The physical scene of each of the paper's scenarios, as frozen dataclasses.
 
 This module's one job is to bundle, per scenario, what the plant and the classical
 controllers need: scan pattern, sample, actuator options, XY and Z gains and the
-step ``h``. The extremum-seeking parameters belong to ``es_controller_fmu``.
+step ``h`` (a :class:`Scene`). A *scenario* is the whole co-simulation set-up, what one
+``.ssp`` holds (``fmus.scenarios`` builds them, ``cosim_master.scenario`` loads them); its
+scene is the physical part, without the scan-rate adapter (``es_controller_fmu``).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from plant_models.stability import (
 
 __all__ = [
     "ActuatorOptions",
-    "PlantScenario",
+    "Scene",
     "raster_comparison",
     "scenario_one",
     "scenario_two",
@@ -48,8 +50,8 @@ class ActuatorOptions:
 
 
 @dataclass(frozen=True)
-class PlantScenario:
-    """Pattern, sample, actuators and classical control of one scenario.
+class Scene:
+    """The physical part of one scenario: pattern, sample, actuators and classical control.
 
     Parameters
     ----------
@@ -118,9 +120,9 @@ class PlantScenario:
                                coefficients=self.actuators.coefficients, h=self.h)
 
 
-def scenario_one(n_lines: int = 100) -> PlantScenario:
+def scenario_one(n_lines: int = 100) -> Scene:
     """Scenario One: sinusoidal raster (``L = 4`` um, ``T_l = 0.01``) over the bent plane."""
-    return PlantScenario(
+    return Scene(
         name="scenario_one",
         pattern=SinusoidalRaster(size=4.0, line_period=0.01, n_lines=n_lines),
         sample=BentPlane(a=15.0, b=70.0),
@@ -128,9 +130,9 @@ def scenario_one(n_lines: int = 100) -> PlantScenario:
     )
 
 
-def scenario_two(n_lines: int = 100) -> PlantScenario:
+def scenario_two(n_lines: int = 100) -> Scene:
     """Scenario Two: spiral (``L = 4`` um, ``T_l = 0.01``) over the TGZ1-like grating."""
-    return PlantScenario(
+    return Scene(
         name="scenario_two",
         pattern=Spiral(size=4.0, line_period=0.01, n_lines=n_lines),
         sample=SigmoidGrating(),
@@ -138,9 +140,9 @@ def scenario_two(n_lines: int = 100) -> PlantScenario:
     )
 
 
-def raster_comparison(n_lines: int = 100) -> PlantScenario:
+def raster_comparison(n_lines: int = 100) -> Scene:
     """Section IV-B (comparison with Ren 2016): triangular raster over the bent plane."""
-    return PlantScenario(
+    return Scene(
         name="raster_comparison",
         pattern=TriangularRaster(size=4.0, line_period=0.01, n_lines=n_lines),
         sample=BentPlane(a=15.0, b=70.0),

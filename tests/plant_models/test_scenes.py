@@ -11,9 +11,9 @@ import plant_models
 from plant_models.actuators import UnstableModelWarning
 from plant_models.samples import BentPlane, SigmoidGrating
 from plant_models.scan_patterns import SinusoidalRaster, Spiral, TriangularRaster
-from plant_models.scenarios import (
+from plant_models.scenes import (
     ActuatorOptions,
-    PlantScenario,
+    Scene,
     raster_comparison,
     scenario_one,
     scenario_two,
@@ -28,7 +28,7 @@ from plant_models.stability import EpsRangeError
 ], ids=["one", "two", "comparison"])
 def test_scenarios(factory, pattern, sample):
     sc = factory()
-    assert isinstance(sc, PlantScenario)
+    assert isinstance(sc, Scene)
     assert sc.pattern == pattern
     assert sc.sample == sample
     assert (sc.xy_gain, sc.z_gain, sc.h) == (667.0, 7.14e3, 1e-4)
@@ -61,7 +61,7 @@ def test_public_names_are_exported():
     for name in plant_models.__all__:
         assert hasattr(plant_models, name), name
     for module in ("lti", "actuators", "controllers", "scan_patterns", "samples",
-                   "stability", "scenarios"):
+                   "stability", "scenes"):
         mod = importlib.import_module(f"plant_models.{module}")
         assert mod.__doc__
         for name in mod.__all__:

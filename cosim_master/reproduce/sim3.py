@@ -27,7 +27,7 @@ from .plan import ReproduceConfig
 from .plotting import COLOURS, new_figure, save
 from .results import FigureResult
 from .runset import MissingRun, RunSet
-from .scenario_one import SET_POINT, steady_start
+from .sim1 import SET_POINT, steady_start
 
 __all__ = ["TRADEOFF_COLUMNS", "sim3_1", "sim3_2", "tradeoff_points"]
 

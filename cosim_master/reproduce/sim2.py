@@ -27,7 +27,7 @@ from .plotting import COLOURS, draw_image, new_figure, save
 from .results import FigureResult
 from .rundata import RunData
 from .runset import MissingRun, RunSet
-from .scenario_one import SET_POINT
+from .sim1 import SET_POINT
 
 __all__ = ["estimated_optimum", "outer_half", "sim2_1", "sim2_2", "sim2_4"]
 
