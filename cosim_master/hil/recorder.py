@@ -32,6 +32,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from cosim_master.jsonable import jsonable
 from cosim_master.observers.base import Observer, RunInfo, RunStatus
 
 __all__ = ["RAW_NAME", "DeferredObservers", "TimingObserver", "format_timing", "replay",
@@ -181,7 +182,7 @@ class TimingObserver(Observer):
 
     def finished(self, status: RunStatus) -> None:
         """Merge the timing into the summary (atomically) and print it."""
-        self.result = _jsonable(self._report())
+        self.result = jsonable(self._report())
         path = self._path
         if path is not None:
             summary = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
@@ -218,18 +219,3 @@ def format_timing(result: dict[str, Any]) -> str:
 
 def _num(v: Any) -> float:
     return math.nan if v is None else float(v)
-
-
-def _jsonable(value: Any) -> Any:
-    """Plain JSON values: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, Path):
-        return str(value)
-    return value

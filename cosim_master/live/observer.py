@@ -20,6 +20,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from cosim_master.jsonable import jsonable
 from cosim_master.observers.base import Observer, RunInfo, RunStatus
 
 from .probes import Probe
@@ -46,7 +47,7 @@ class ControlChannel:
         """Write ``message`` (small: the pipe holds 64 KiB)."""
         if self.fd is None:
             return
-        data = (json.dumps(_jsonable(message), allow_nan=False) + "\n").encode()
+        data = (json.dumps(jsonable(message), allow_nan=False) + "\n").encode()
         try:
             written = os.write(self.fd, data)
         except (BlockingIOError, BrokenPipeError, OSError) as exc:
@@ -115,18 +116,3 @@ class LiveObserver(Observer):
 
 def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
-
-
-def _jsonable(value: Any) -> Any:
-    """Plain JSON values: numpy scalars to Python, non-finite floats to None, others to str."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if value is None or isinstance(value, str | int | bool):
-        return value
-    return str(value)

@@ -53,11 +53,13 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from cosim_master.jsonable import jsonable
 
 from .base import Observer, RunInfo, RunStatus, write_atomically
 
@@ -301,9 +303,9 @@ class SummaryObserver(Observer):
             },
             "extra": info.extra,
         }
-        self.summary = _jsonable(summary)
+        self.summary = jsonable(summary)
         self.path = self._requested_path or Path(info.output_dir) / FILE_NAME
-        # allow_nan=False: _jsonable turned NaN into null, keep the file strict JSON.
+        # allow_nan=False: jsonable turned NaN into null, keep the file strict JSON.
         write_atomically(self.path, json.dumps(self.summary, indent=2, allow_nan=False)
                          + "\n")
 
@@ -385,20 +387,3 @@ def _select(tau: np.ndarray, low: float, high: float,
     if not mask.any():
         return None
     return slice(None) if mask.all() else mask
-
-
-def _jsonable(value: Any) -> Any:
-    """`value` made of JSON types only: NaN/inf become null, numpy and Path become plain."""
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return _jsonable(value.item())
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if value is None or isinstance(value, str | int | bool):
-        return value
-    return str(value)

@@ -9,14 +9,13 @@ Markdown table (for people) and the JSON (for tests and scripts).
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from cosim_master.jsonable import jsonable
 
 __all__ = ["Claim", "FigureResult", "verdict", "write_results"]
 
@@ -128,10 +127,10 @@ def write_results(results: Sequence[FigureResult], folder: str | Path, *,
     md = folder / "results.md"
     _replace(md, "\n".join(lines))
     data = {
-        "header": _jsonable(dict(header)),
+        "header": jsonable(dict(header)),
         "figures": {r.figure: {"title": r.title, "files": [Path(f).name for f in r.files],
-                               "claims": [_jsonable(vars(c)) for c in r.claims],
-                               "numbers": _jsonable(r.numbers), "notes": r.notes,
+                               "claims": [jsonable(vars(c)) for c in r.claims],
+                               "numbers": jsonable(r.numbers), "notes": r.notes,
                                "tables": [{"header": h, "rows": rows} for h, rows in r.tables]}
                     for r in results},
     }
@@ -148,21 +147,3 @@ def _replace(path: Path, text: str) -> None:
     partial = path.with_name(path.name + ".partial")
     partial.write_text(text, encoding="utf-8")
     os.replace(partial, path)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple | np.ndarray):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, bool) or value is None or isinstance(value, str | int):
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return str(value)
-    return number if math.isfinite(number) else None
