@@ -127,8 +127,9 @@ def main() -> None:
             build_all(Path(tmp), log=None)
             ssp = Path(tmp) / "scenario1.ssp"
         native = ssp.with_name("scenario1_native.ssp")
+        has_native = native.exists()  # asked here: a temporary build is gone after the block
         rows = [("reference (monolithic Python)", run_reference(lines))]
-        if native.exists():
+        if has_native:
             if not args.no_python_loop:
                 rows.append(("master, Python loop, native FMUs", run_master(native, lines,
                                                                             "python")))
@@ -139,7 +140,7 @@ def main() -> None:
             rows.append(("master, Python loop, pythonfmu", run_master(ssp, lines, "python")))
         if compiled:
             rows.append(("master, compiled, pythonfmu", run_master(ssp, lines, "compiled")))
-        cosim = run_libcosim(native, args.libcosim_seconds) if native.exists() else None
+        cosim = run_libcosim(native, args.libcosim_seconds) if has_native else None
         if cosim is not None:
             rows.append((f"libcosim, native FMUs ({args.libcosim_seconds:g} s)", cosim))
     print(f"Scenario One, {'full forward scan' if lines is None else f'{lines:g} lines'} "
@@ -169,7 +170,7 @@ def main() -> None:
           f"{ratio('master, Python loop, native', 'master, compiled, native')}; "
           "pythonfmu: compiled vs Python loop "
           f"{ratio('master, Python loop, pythonfmu', 'master, compiled, pythonfmu')}")
-    if not native.exists():
+    if not has_native:
         print(f"(no {native.name}: the native FMUs were not built, no C compiler)")
     if not compiled:
         print("(no compiled kernel: no C compiler)")
