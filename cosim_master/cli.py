@@ -13,12 +13,15 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import ComponentError, ScenarioError
 from .live.command import add_live_argument, live_view
 
-__all__ = ["main"]
+if TYPE_CHECKING:
+    from .observers.base import RunStatus
+
+__all__ = ["main", "report_end"]
 
 Command = Callable[[argparse.Namespace], int]
 
@@ -77,13 +80,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
             attach=live.attach if live is not None else None)
         if live is not None:
             live.close(out_dir)
+    return report_end("run", status, out_dir, args.quiet)
+
+
+def report_end(command: str, status: RunStatus, output_dir: Path, quiet: bool) -> int:
+    """Print how a run ended (``cosim run``, ``cosim hil``); its exit code, 0 or 1.
+
+    The component warnings go to stderr; the closing line to stdout, or to stderr when the
+    run failed (a failure is reported even with ``--quiet``).
+    """
     line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
-            f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in {out_dir}")
+            f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in "
+            f"{output_dir}")
     for warning in status.warnings:
-        print(f"cosim run: warning: {warning}", file=sys.stderr)
+        print(f"cosim {command}: warning: {warning}", file=sys.stderr)
     if not status.ok:
-        print(line, file=sys.stderr)  # a failure is reported even with --quiet
-    elif not args.quiet:
+        print(line, file=sys.stderr)
+    elif not quiet:
         print(line)
     return 0 if status.ok else 1
 

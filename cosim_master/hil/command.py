@@ -9,7 +9,6 @@ building the ``cosim`` parser stays cheap; the session is imported when the comm
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -193,6 +192,7 @@ def _exit_after_hang(status: Any) -> None:
 
 def hil_command(args: argparse.Namespace) -> int:
     """``cosim hil``: run, print how it ended; exit status 0 if it ended normally."""
+    from ..cli import report_end
     from .session import run_hil
 
     options = options_from_args(args)
@@ -201,14 +201,4 @@ def hil_command(args: argparse.Namespace) -> int:
                          attach=live.attach if live is not None else None)
         if live is not None:
             live.close(result.output_dir)
-    status = result.status
-    line = (f"{'done' if status.ok else 'FAILED'}: {status.reason}; {status.steps} steps, "
-            f"t = {status.t_end:.4g} s, wall {status.wall_time_s:.1f} s; results in "
-            f"{result.output_dir}")
-    for warning in status.warnings:
-        print(f"cosim hil: warning: {warning}", file=sys.stderr)
-    if not status.ok:
-        print(line, file=sys.stderr)  # a failure is reported even with --quiet
-    elif not args.quiet:
-        print(line)
-    return 0 if status.ok else 1
+    return report_end("hil", result.status, result.output_dir, args.quiet)
